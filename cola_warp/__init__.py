@@ -1,0 +1,3 @@
+"""cola_warp: COLA collaborative carrying on MuJoCo Warp."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,1 @@
+"""G1 description, carried objects and the MjSpec scene builder."""

@@ -1,0 +1,230 @@
+"""MjSpec scene builder: G1 + carried object + support body (the simulated human) + terrain.
+
+The support body is a top-level free body standing in for the human at the object's far end. The
+object hangs from it by a 6-DoF joint (3 slides + 3 hinges) with stiffness, damping, friction and
+limits, and is welded to both palms at the reset pose (the G1 has no fingers: the welds are the
+grasp). Nothing of the object or the support body collides with the robot.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from cola_warp.assets.objects import MAX_BOXES, ObjectSpec, resolve_objects
+
+G1_XML = Path(__file__).with_name("g1.xml")
+PALM_BODIES = ("left_wrist_yaw_link", "right_wrist_yaw_link")
+PALM_SITES = ("left_palm", "right_palm")
+FOOT_BODIES = ("left_ankle_roll_link", "right_ankle_roll_link")
+OBJECT_JOINTS = ("obj_x", "obj_y", "obj_z", "obj_roll", "obj_pitch", "obj_yaw")
+TERRAINS = ("flat", "slope")
+
+# Collision groups: robot (type 2, affinity 1) meets the floor (type 1) but not itself; the object
+# (type 4, affinity 1) meets the floor only; the support body meets nothing.
+ROBOT_CONTYPE, FLOOR_CONTYPE, OBJECT_CONTYPE = 2, 1, 4
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """What goes into the scene and how the simulated human is attached."""
+
+    object: str | None = "box"
+    """Carried object name, "mixed" (all four, one per world in turn) or None for the robot alone."""
+    terrain: str = "flat"
+    """"flat" or "slope"."""
+    slope_deg: float = 8.0
+    """Slope angle in degrees (terrain "slope": uphill along +x, starting 1 m ahead of the robot)."""
+    timestep: float = 0.005
+    """Physics timestep, s."""
+    support_mass: float = 10.0
+    """Mass of the support body, kg."""
+    support_inertia: float = 2.0
+    """Diagonal inertia of the support body, kg m^2."""
+    slide_stiffness: float = 3000.0
+    """Stiffness of the three object slides, N/m."""
+    slide_damping: float = 200.0
+    """Damping of the three object slides, N s/m."""
+    slide_range: float = 0.1
+    """Travel limit of each object slide, ± m."""
+    hinge_stiffness: tuple[float, float, float] = (4000.0, 6000.0, 300.0)
+    """Stiffness of the roll, pitch and yaw hinges, N m/rad."""
+    hinge_damping: float = 60.0
+    """Damping of the three object hinges, N m s/rad."""
+    hinge_range: float = 0.35
+    """Travel limit of each hinge, ± rad."""
+    joint_friction: float = 0.5
+    """Friction loss on each of the six object joints."""
+    solver_iterations: int = 20
+    """Newton solver iterations."""
+
+    def __post_init__(self) -> None:
+        if self.terrain not in TERRAINS:
+            raise ValueError(f"unknown terrain {self.terrain!r}; choose one of {list(TERRAINS)}")
+        if self.object is not None:
+            resolve_objects(self.object)
+        if self.timestep <= 0:
+            raise ValueError(f"timestep must be positive, got {self.timestep}")
+
+
+@dataclass
+class Scene:
+    """A compiled scene and the facts the world and the task kernels need about it."""
+
+    model: mujoco.MjModel
+    """The compiled MuJoCo model (keyframe 0 is the reset state of world 0)."""
+    xml: str
+    """The scene as MJCF, for native MuJoCo (sim-to-sim replay)."""
+    config: SceneConfig
+    """What was built."""
+    objects: list[ObjectSpec] = field(default_factory=list)
+    """Objects carried, world w carries objects[w % len(objects)]; empty for the robot alone."""
+    grip: float = 0.0
+    """Half distance between the palms at the home pose, m."""
+    robot_end: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    """World position of the object's robot end (midway between the palms) at reset."""
+    boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, MAX_BOXES, 7)))
+    """(n_objects, MAX_BOXES, 7) box layouts: half-size xyz, centre xyz, stretch flag."""
+    mass_props: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
+    """(n_objects, 7): mass, centre of mass xyz, diagonal inertia xyz, at default size."""
+
+    def body(self, name: str) -> int:
+        """Body id by name."""
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+    def site(self, name: str) -> int:
+        """Site id by name."""
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name)
+
+    @property
+    def has_object(self) -> bool:
+        """Whether the scene carries an object (stages 2-3) or is the robot alone (stage 1)."""
+        return bool(self.objects)
+
+
+def _robot_spec(cfg: SceneConfig) -> mujoco.MjSpec:
+    spec = mujoco.MjSpec.from_file(str(G1_XML))
+    for key in list(spec.keys):
+        spec.delete(key)
+    spec.option.timestep = cfg.timestep
+    spec.option.iterations = cfg.solver_iterations
+    spec.option.ls_iterations = 10
+    spec.option.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    return spec
+
+
+def _home_qpos(model: mujoco.MjModel) -> np.ndarray:
+    g1 = mujoco.MjModel.from_xml_path(str(G1_XML))
+    q = model.qpos0.copy()
+    q[: g1.nq] = g1.key_qpos[0]
+    return q
+
+
+def _add_terrain(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
+    world = spec.worldbody
+    world.add_light(pos=[0, 0, 3], dir=[0, 0, -1])
+    world.add_geom(
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+        contype=FLOOR_CONTYPE, conaffinity=0, rgba=[0.85, 0.85, 0.8, 1],
+    )  # fmt: skip
+    if cfg.terrain == "slope":
+        angle = np.deg2rad(cfg.slope_deg)
+        half_len, half_thick, start = 5.0, 0.1, 1.0
+        # top face passes through (start, 0, 0), rising along +x
+        centre = np.array([start + half_len * np.cos(angle), 0.0, half_len * np.sin(angle)])
+        centre -= half_thick * np.array([-np.sin(angle), 0.0, np.cos(angle)])
+        quat = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(quat, np.array([0.0, -1.0, 0.0]), angle)
+        world.add_geom(
+            name="slope", type=mujoco.mjtGeom.mjGEOM_BOX, size=[half_len, 2.0, half_thick],
+            pos=centre, quat=quat, contype=FLOOR_CONTYPE, conaffinity=0, rgba=[0.7, 0.75, 0.8, 1],
+        )  # fmt: skip
+
+
+def _add_support_and_object(spec: mujoco.MjSpec, cfg: SceneConfig, obj: ObjectSpec, end: np.ndarray, grip: float):
+    support = spec.worldbody.add_body(name="support", pos=end + np.array([obj.length, 0.0, 0.0]))
+    support.add_freejoint(name="support_free")
+    support.mass = cfg.support_mass
+    support.inertia = [cfg.support_inertia] * 3
+    support.explicitinertial = True
+    support.add_geom(
+        name="support_hands", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.06, 0, 0],
+        contype=0, conaffinity=0, density=0, group=1, rgba=[0.9, 0.3, 0.3, 1],
+    )  # fmt: skip
+    body = support.add_body(name="object", pos=[-obj.length, 0.0, 0.0])
+    com, inertia = obj.mass_properties(grip)
+    body.mass, body.ipos, body.inertia, body.explicitinertial = obj.mass, com, inertia, True
+    axes = np.eye(3)
+    for i, name in enumerate(OBJECT_JOINTS):
+        slide = i < 3
+        body.add_joint(
+            name=name, type=mujoco.mjtJoint.mjJNT_SLIDE if slide else mujoco.mjtJoint.mjJNT_HINGE,
+            axis=axes[i % 3], pos=[obj.length, 0, 0],
+            stiffness=[cfg.slide_stiffness if slide else cfg.hinge_stiffness[i - 3], 0, 0],
+            damping=[cfg.slide_damping if slide else cfg.hinge_damping, 0, 0],
+            frictionloss=cfg.joint_friction, limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            range=[-cfg.slide_range, cfg.slide_range] if slide else [-cfg.hinge_range, cfg.hinge_range],
+        )  # fmt: skip
+    for i, (hx, hy, hz, x, y, z, _) in enumerate(obj.boxes(grip)):
+        body.add_geom(
+            name=f"object_box{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, hz], pos=[x, y, z],
+            contype=OBJECT_CONTYPE, conaffinity=FLOOR_CONTYPE, density=0, rgba=list(obj.rgba),
+        )  # fmt: skip
+    for side, palm in zip((1.0, -1.0), PALM_BODIES, strict=True):
+        spec.add_equality(
+            name=f"grasp_{palm.split('_')[0]}", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
+            name1=palm, name2="object", data=np.r_[0.0, side * grip, 0.0, np.zeros(9)],
+            solref=[0.02, 1.0],
+        )  # fmt: skip
+
+
+def _set_weld_relpose(spec: mujoco.MjSpec, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """Welds hold the palms where they are at the reset pose: relpose = pose of the object in the palm frame."""
+    obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
+    for eq in spec.equalities:
+        palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, eq.name1)
+        rel_pos = data.xmat[palm].reshape(3, 3).T @ (data.xpos[obj] - data.xpos[palm])
+        inv, rel_quat = np.zeros(4), np.zeros(4)
+        mujoco.mju_negQuat(inv, data.xquat[palm])
+        mujoco.mju_mulQuat(rel_quat, inv, data.xquat[obj])
+        d = np.array(eq.data)
+        d[3:6], d[6:10], d[10] = rel_pos, rel_quat, 1.0
+        eq.data = d
+
+
+def _compile(spec: mujoco.MjSpec) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except ValueError as err:
+        raise ValueError(f"scene failed to compile: {err}") from None
+
+
+def build_scene(cfg: SceneConfig | None = None) -> Scene:
+    """Builds and compiles the scene; keyframe "home" is the reset state (robot home, object in hand)."""
+    cfg = cfg or SceneConfig()
+    spec = _robot_spec(cfg)
+    robot = _compile(spec)
+    data = mujoco.MjData(robot)
+    data.qpos[:] = _home_qpos(robot)
+    mujoco.mj_kinematics(robot, data)
+    palms = np.array([data.site_xpos[mujoco.mj_name2id(robot, mujoco.mjtObj.mjOBJ_SITE, s)] for s in PALM_SITES])
+    end, grip = palms.mean(0), float(abs(palms[0, 1] - palms[1, 1]) / 2)
+    _add_terrain(spec, cfg)
+    objects = resolve_objects(cfg.object) if cfg.object is not None else []
+    if objects:
+        _add_support_and_object(spec, cfg, objects[0], end, grip)
+    model = _compile(spec)
+    data = mujoco.MjData(model)
+    data.qpos[:] = _home_qpos(model)
+    mujoco.mj_kinematics(model, data)
+    if objects:
+        _set_weld_relpose(spec, model, data)
+    spec.add_key(name="home", qpos=data.qpos.copy(), ctrl=data.qpos[7:36].copy())
+    model = _compile(spec)
+    boxes = np.stack([o.boxes(grip) for o in objects]) if objects else np.zeros((0, MAX_BOXES, 7))
+    props = [np.r_[o.mass, np.concatenate(o.mass_properties(grip))] for o in objects]
+    return Scene(
+        model=model, xml=spec.to_xml(), config=cfg, objects=objects, grip=grip, robot_end=end,
+        boxes=boxes, mass_props=np.array(props).reshape(-1, 7),
+    )  # fmt: skip

@@ -1,0 +1,132 @@
+"""Randomized initial state of the worlds being reset: joint noise, per-world object (mass, length and
+its geometry in the batched model fields), support-body gains and controller state, pushes cleared."""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+from cola_warp.kernels.commands import uniform
+
+
+@wp.kernel
+def randomize_robot(
+    mask: wp.array[wp.int32],
+    rng: wp.array[wp.uint32],
+    joint_noise: float,
+    num_joints: int,
+    qpos: wp.array2d[float],
+    fresh: wp.array[wp.int32],
+    air_time: wp.array2d[float],
+):
+    w = wp.tid()
+    fresh[w] = mask[w]
+    if mask[w] == 0:
+        return
+    state = rng[w]
+    for j in range(num_joints):
+        qpos[w, 7 + j] = qpos[w, 7 + j] + uniform(state, -joint_noise, joint_noise)
+    air_time[w, 0] = 0.0
+    air_time[w, 1] = 0.0
+    rng[w] = state
+
+
+@wp.kernel
+def randomize_object(
+    mask: wp.array[wp.int32],
+    rng: wp.array[wp.uint32],
+    randomize: int,
+    boxes: wp.array3d[float],
+    mass_props: wp.array2d[float],
+    ranges: wp.array2d[float],
+    object_of_world: wp.array[int],
+    obj_body: int,
+    first_geom: int,
+    first_joint: int,
+    support_qpos: int,
+    robot_end: wp.vec3,
+    support_mass: float,
+    load_share: float,
+    base_gains: wp.array[float],
+    gain_range: wp.vec2,
+    qpos: wp.array2d[float],
+    body_mass: wp.array2d[float],
+    body_inertia: wp.array2d[wp.vec3],
+    body_ipos: wp.array2d[wp.vec3],
+    body_pos: wp.array2d[wp.vec3],
+    geom_size: wp.array2d[wp.vec3],
+    geom_pos: wp.array2d[wp.vec3],
+    geom_rbound: wp.array2d[float],
+    geom_aabb: wp.array3d[wp.vec3],
+    jnt_pos: wp.array2d[wp.vec3],
+    obj_length: wp.array[float],
+    obj_mass: wp.array[float],
+    comp_mass: wp.array[float],
+    gains: wp.array2d[float],
+    integ: wp.array[wp.vec2],
+    prev_vel: wp.array[wp.vec2],
+    acc: wp.array[wp.vec2],
+    yaw_ref: wp.array[float],
+    effort: wp.array[float],
+):
+    """ranges[o] = (mass lo, mass hi, length lo, length hi) multipliers; boxes[o, b] = half-size, centre, stretch."""
+    w = wp.tid()
+    if mask[w] == 0:
+        return
+    state = rng[w]
+    o = object_of_world[w]
+    sm = float(1.0)
+    sl = float(1.0)
+    if randomize != 0:
+        sm = uniform(state, ranges[o, 0], ranges[o, 1])
+        sl = uniform(state, ranges[o, 2], ranges[o, 3])
+    length = mass_props[o, 7] * sl
+    mass = mass_props[o, 0] * sm
+    obj_length[w] = length
+    obj_mass[w] = mass
+    comp_mass[w] = support_mass + load_share * mass
+    body_mass[w, obj_body] = mass
+    body_ipos[w, obj_body] = wp.vec3(mass_props[o, 1] * sl, mass_props[o, 2], mass_props[o, 3])
+    body_inertia[w, obj_body] = wp.vec3(mass_props[o, 4] * sm, mass_props[o, 5] * sm * sl * sl,
+                                        mass_props[o, 6] * sm * sl * sl)  # fmt: skip
+    body_pos[w, obj_body] = wp.vec3(-length, 0.0, 0.0)
+    for b in range(boxes.shape[1]):
+        stretch = boxes[o, b, 6] != 0.0
+        hx = boxes[o, b, 0]
+        if stretch:
+            hx = hx * sl
+        size = wp.vec3(hx, boxes[o, b, 1], boxes[o, b, 2])
+        g = first_geom + b
+        geom_size[w, g] = size
+        geom_pos[w, g] = wp.vec3(boxes[o, b, 3] * sl, boxes[o, b, 4], boxes[o, b, 5])
+        geom_rbound[w, g] = wp.length(size)
+        geom_aabb[w, g, 0] = wp.vec3(0.0)
+        geom_aabb[w, g, 1] = size
+    for j in range(6):
+        jnt_pos[w, first_joint + j] = wp.vec3(length, 0.0, 0.0)
+    qpos[w, support_qpos] = robot_end[0] + length
+    for k in range(gains.shape[1]):
+        gains[w, k] = base_gains[k] * uniform(state, gain_range[0], gain_range[1])
+    integ[w] = wp.vec2(0.0)
+    prev_vel[w] = wp.vec2(0.0)
+    acc[w] = wp.vec2(0.0)
+    yaw_ref[w] = 0.0
+    effort[w] = 0.0
+    rng[w] = state
+
+
+@wp.kernel
+def push_hands(
+    rng: wp.array[wp.uint32],
+    probability: float,
+    max_force: float,
+    bodies: wp.vec2i,
+    xfrc: wp.array2d[wp.spatial_vector],
+):
+    """Redraws each hand's push with the given probability per policy step; pushes persist otherwise."""
+    w = wp.tid()
+    state = rng[w]
+    for h in range(2):
+        if wp.randf(state) < probability:
+            f = wp.vec3(uniform(state, -1.0, 1.0), uniform(state, -1.0, 1.0), uniform(state, -1.0, 1.0))
+            xfrc[w, bodies[h]] = wp.spatial_vector(f * max_force, wp.vec3(0.0))
+    rng[w] = state

@@ -1,0 +1,79 @@
+"""The simulated human: the support body's wrench at physics rate.
+
+Horizontal velocity PID toward the applied velocity (force-capped, integral frozen while saturated),
+height PD toward the target plus gravity compensation, yaw PD toward the integrated yaw-rate target,
+and a roll/pitch hold (the human keeps their hands level). The wrench goes to `xfrc_applied` of the
+support body; the human's effort is accumulated for the metrics.
+"""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+from cola_warp.kernels.common import qpos_quat, yaw_of
+
+# gains[w, :] layout
+VEL_KP, VEL_KI, VEL_KD, H_KP, H_KD, YAW_KP, YAW_KD, LVL_KP, LVL_KD = range(9)
+NUM_GAINS = 9
+
+
+@wp.kernel
+def support_wrench(
+    qpos: wp.array2d[float],
+    qvel: wp.array2d[float],
+    qpos_adr: int,
+    qvel_adr: int,
+    body: int,
+    dt: float,
+    gravity: float,
+    gains: wp.array2d[float],
+    caps: wp.vec3,
+    acc_filter: float,
+    comp_mass: wp.array[float],
+    target_vel: wp.array[wp.vec2],
+    target_height: wp.array[float],
+    target_yaw_rate: wp.array[float],
+    integ: wp.array[wp.vec2],
+    prev_vel: wp.array[wp.vec2],
+    acc: wp.array[wp.vec2],
+    yaw_ref: wp.array[float],
+    effort: wp.array[float],
+    xfrc: wp.array2d[wp.spatial_vector],
+):
+    """caps = (horizontal force cap, vertical PD cap, yaw torque cap)."""
+    w = wp.tid()
+    g = gains[w]
+    q = qpos_quat(qpos, w, qpos_adr + 3)
+    z = qpos[w, qpos_adr + 2]
+    v = wp.vec3(qvel[w, qvel_adr], qvel[w, qvel_adr + 1], qvel[w, qvel_adr + 2])
+    omega = wp.quat_rotate(q, wp.vec3(qvel[w, qvel_adr + 3], qvel[w, qvel_adr + 4], qvel[w, qvel_adr + 5]))
+    vxy = wp.vec2(v[0], v[1])
+
+    # horizontal velocity PID, D on a low-pass-filtered acceleration
+    a = acc[w] + acc_filter * ((vxy - prev_vel[w]) / dt - acc[w])
+    acc[w] = a
+    prev_vel[w] = vxy
+    err = target_vel[w] - vxy
+    f = g[VEL_KP] * err + g[VEL_KI] * integ[w] - g[VEL_KD] * a
+    norm = wp.length(f)
+    if norm > caps[0]:
+        f = f * (caps[0] / norm)
+    else:
+        integ[w] = integ[w] + err * dt  # anti-windup: integrate only while unsaturated
+
+    # height PD plus feed-forward weight
+    fz = wp.clamp(g[H_KP] * (target_height[w] - z) - g[H_KD] * v[2], -caps[1], caps[1])
+    fz = fz + comp_mass[w] * gravity
+
+    # yaw PD toward the integrated yaw-rate target
+    yaw_ref[w] = yaw_ref[w] + target_yaw_rate[w] * dt
+    yaw_err = wp.atan2(wp.sin(yaw_ref[w] - yaw_of(q)), wp.cos(yaw_ref[w] - yaw_of(q)))
+    tz = wp.clamp(g[YAW_KP] * yaw_err + g[YAW_KD] * (target_yaw_rate[w] - omega[2]), -caps[2], caps[2])
+
+    # roll/pitch hold
+    up = wp.quat_rotate(q, wp.vec3(0.0, 0.0, 1.0))
+    tilt = wp.cross(up, wp.vec3(0.0, 0.0, 1.0))
+    txy = g[LVL_KP] * tilt - g[LVL_KD] * wp.vec3(omega[0], omega[1], 0.0)
+
+    xfrc[w, body] = wp.spatial_vector(f[0], f[1], fz, txy[0], txy[1], tz)
+    effort[w] = effort[w] + wp.length(f) + wp.abs(fz - comp_mass[w] * gravity)

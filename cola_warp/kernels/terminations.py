@@ -1,0 +1,44 @@
+"""Episode ends: fall (pelvis height or tilt), object dropped or tilted, diverged physics; time-outs apart."""
+
+import warp as wp
+
+wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def check_terminations(
+    base: wp.array2d[float],
+    obj_pose: wp.array2d[wp.vec3],
+    obj_quat: wp.array[wp.quat],
+    bad: wp.array[wp.int32],
+    step_count: wp.array[int],
+    max_steps: int,
+    min_height: float,
+    min_up: float,
+    min_obj_up: float,
+    max_drop: float,
+    has_object: int,
+    terminated: wp.array[wp.int32],
+    truncated: wp.array[wp.int32],
+    done: wp.array[wp.int32],
+    failures: wp.array2d[wp.int32],
+):
+    """failures[w] = (fell, object lost, diverged) flags; min_up = cos(max tilt) of the pelvis."""
+    w = wp.tid()
+    steps = step_count[w] + 1
+    step_count[w] = steps
+    fell = base[w, 9] < min_height or -base[w, 8] < min_up
+    lost = False
+    if has_object != 0:
+        up = wp.quat_rotate(obj_quat[w], wp.vec3(0.0, 0.0, 1.0))
+        drop = obj_pose[w, 1][2] - obj_pose[w, 0][2]
+        lost = up[2] < min_obj_up or wp.abs(drop) > max_drop
+    diverged = bad[w] != 0
+    failures[w, 0] = wp.where(fell, 1, 0)
+    failures[w, 1] = wp.where(lost, 1, 0)
+    failures[w, 2] = wp.where(diverged, 1, 0)
+    term = fell or lost or diverged
+    trunc = (not term) and steps >= max_steps
+    terminated[w] = wp.where(term, 1, 0)
+    truncated[w] = wp.where(trunc, 1, 0)
+    done[w] = wp.where(term or trunc, 1, 0)

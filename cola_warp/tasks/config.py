@@ -1,0 +1,257 @@
+"""Typed task configurations: command ranges, reward weights, history lengths, termination limits."""
+
+from dataclasses import dataclass, field, fields
+
+from cola_warp.assets.scene import SceneConfig
+
+Range = tuple[float, float]
+
+
+def _check_range(name: str, r: Range) -> None:
+    if not r[0] <= r[1]:
+        raise ValueError(f"{name}: range {r} is empty (low must not exceed high)")
+
+
+@dataclass(frozen=True)
+class CommandConfig:
+    """Goal command G and the applied velocity of the simulated human (paper tables)."""
+
+    goal_period: float = 4.0
+    """Seconds between goal resamples; the applied velocity is resampled twice as often."""
+    vx: Range = (-0.8, 1.2)
+    """Goal forward velocity, m/s (WBC table; the carry env overrides it)."""
+    vy: Range = (-0.5, 0.5)
+    """Goal lateral velocity, m/s."""
+    wz: Range = (-1.2, 1.2)
+    """Goal yaw rate, rad/s."""
+    height: Range = (0.45, 0.9)
+    """Goal root height (WBC) or support-body height (carry), m."""
+    standing_fraction: float = 0.1
+    """Fraction of goals with zero velocity."""
+    applied_noise: float = 0.1
+    """Bound of the uniform noise added to the applied velocity, m/s (rad/s for yaw)."""
+    ee_cube: float = 0.15
+    """Edge of the cube around the default grasp position that EE position goals are drawn from, m."""
+    ee_cone: float = 0.5235987755982988
+    """Half-angle of the cone around the default grasp orientation for EE orientation goals, rad (π/6)."""
+    ee_slerp_rate: float = 0.05
+    """Fraction of the way the EE goal moves towards its sampled target per policy step (SLERP / lerp)."""
+
+    def __post_init__(self) -> None:
+        for name in ("vx", "vy", "wz", "height"):
+            _check_range(f"commands.{name}", getattr(self, name))
+        if self.goal_period <= 0:
+            raise ValueError(f"commands.goal_period must be positive, got {self.goal_period}")
+        for name in ("applied_noise", "ee_cube", "ee_cone"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"commands.{name} must not be negative, got {getattr(self, name)}")
+        if not 0 < self.ee_slerp_rate <= 1:
+            raise ValueError(f"commands.ee_slerp_rate must be in (0, 1], got {self.ee_slerp_rate}")
+
+
+CARRY_COMMANDS = CommandConfig(vx=(-0.6, 1.0), vy=(-0.3, 0.3), wz=(-0.8, 0.8), height=(0.5, 0.85))
+"""The carry table: support-object linear velocity, angular velocity and height."""
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weight of every reward term (0 disables a term); each term is multiplied by the policy dt."""
+
+    track_lin_vel: float = 1.0
+    """exp(-|v_xy - v_cmd|^2 / 0.25): base velocity tracking (WBC: goal; carry: applied velocity)."""
+    track_ang_vel: float = 1.0
+    """exp(-(w_z - w_cmd)^2 / 0.25): yaw-rate tracking."""
+    base_height: float = 0.5
+    """exp(-(h - h_cmd)^2 / 0.01): root height tracking (WBC only)."""
+    ee_tracking: float = 0.5
+    """exp(-|p_ee - p_goal|^2 / 0.01) summed over both hands (WBC only)."""
+    action_rate: float = -0.01
+    """|a_t - a_{t-1}|^2."""
+    joint_acc: float = -2.5e-7
+    """|qacc|^2 over the robot joints."""
+    torques: float = -1e-5
+    """|tau|^2 over the robot actuators."""
+    joint_limits: float = -5.0
+    """Sum of how far joints are beyond 90 % of their range, rad."""
+    orientation: float = -1.0
+    """|g_xy|^2 of the projected gravity."""
+    feet_slip: float = -0.1
+    """Sum over feet in contact of |v_foot,xy|^2."""
+    feet_air_time: float = 0.5
+    """Sum over feet of (air time - 0.4 s) at touch-down, while commanded to move."""
+    alive: float = 0.5
+    """1 per step alive."""
+    obj_lin_vel: float = 1.0
+    """Carry: exp(-|v_com,xy - v_applied|)."""
+    obj_yaw_vel: float = 1.0
+    """Carry: exp(-|w_com,z - w_goal|)."""
+    obj_z_vel: float = -0.05
+    """Carry: |v_obj,z|."""
+    end_height: float = -10.0
+    """Carry: |h_human end - h_robot end|."""
+    support_force: float = -0.002
+    """Carry: |F_support-object,xy|, N."""
+
+    @classmethod
+    def names(cls) -> list[str]:
+        """Term names in kernel order."""
+        return [f.name for f in fields(cls)]
+
+    def values(self) -> list[float]:
+        """Weights in kernel order."""
+        return [getattr(self, n) for n in self.names()]
+
+
+WBC_ONLY = ("base_height", "ee_tracking")
+CARRY_ONLY = ("obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height", "support_force")
+
+
+@dataclass(frozen=True)
+class SupportConfig:
+    """The simulated human's controller (support-body wrench), per the public COLA release's gains."""
+
+    vel_kp: float = 30.0
+    """Horizontal velocity P gain, N/(m/s)."""
+    vel_ki: float = 60.0
+    """Horizontal velocity I gain, N/m."""
+    vel_kd: float = 0.1
+    """Horizontal velocity D gain on the filtered acceleration, N/(m/s^2)."""
+    force_cap: float = 100.0
+    """Horizontal force cap, N (the integral stops growing while saturated)."""
+    height_kp: float = 800.0
+    """Height P gain, N/m."""
+    height_kd: float = 35.0
+    """Height D gain, N s/m."""
+    lift_cap: float = 300.0
+    """Cap on the vertical PD force beyond gravity compensation, N."""
+    load_share: float = 0.5
+    """Share of the object's weight the human carries by feed-forward."""
+    yaw_kp: float = 40.0
+    """Yaw P gain toward the integrated yaw target, N m/rad."""
+    yaw_kd: float = 4.0
+    """Yaw-rate gain, N m s/rad."""
+    yaw_cap: float = 30.0
+    """Yaw torque cap, N m."""
+    level_kp: float = 3000.0
+    """Roll/pitch hold P gain (the human keeps their hands level), N m/rad."""
+    level_kd: float = 150.0
+    """Roll/pitch hold D gain, N m s/rad."""
+    gain_range: Range = (0.8, 1.2)
+    """Multiplicative range of every gain, drawn per world at reset."""
+    acc_filter: float = 0.2
+    """Low-pass factor of the acceleration estimate used by the D term (0..1, 1 = no filter)."""
+
+    def __post_init__(self) -> None:
+        _check_range("support.gain_range", self.gain_range)
+        if self.gain_range[0] < 0:
+            raise ValueError(f"support.gain_range must not be negative, got {self.gain_range}")
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    """When an episode ends."""
+
+    episode_seconds: float = 20.0
+    """Episode length before a time-out, s."""
+    min_base_height: float = 0.3
+    """Fall: pelvis below this height above the terrain, m."""
+    max_tilt: float = 1.0
+    """Fall: pelvis tilt beyond this angle, rad."""
+    max_object_tilt: float = 0.8
+    """Object tilted: its roll or pitch beyond this, rad."""
+    max_end_drop: float = 0.35
+    """Object dropped: the robot end this far below the human end, m."""
+
+    def __post_init__(self) -> None:
+        if self.episode_seconds <= 0:
+            raise ValueError(f"terminations.episode_seconds must be positive, got {self.episode_seconds}")
+
+
+@dataclass(frozen=True)
+class ResetConfig:
+    """Randomization of the initial state."""
+
+    joint_noise: float = 0.05
+    """Uniform noise added to every robot joint of the home pose, ± rad."""
+    randomize_object: bool = True
+    """Draw object mass and length per world within the object's ranges."""
+
+
+@dataclass(frozen=True)
+class PushConfig:
+    """Random pushes on the end-effectors during WBC training."""
+
+    max_force: float = 20.0
+    """Largest push force per hand, N."""
+    probability: float = 0.02
+    """Chance per policy step that a hand's push is redrawn (else it persists)."""
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """One task: stage-1 WBC (no object) or the closed-loop carry env (stages 2-3)."""
+
+    scene: SceneConfig = field(default_factory=lambda: SceneConfig(object=None))
+    """What is simulated."""
+    num_envs: int = 4
+    """Parallel worlds."""
+    device: str = "cpu"
+    """"cpu", "cuda" or "cuda:N"."""
+    decimation: int = 4
+    """Physics steps per policy step (dt 0.005 x 4 = 50 Hz)."""
+    mode: str = "leader"
+    """"follower" (goal input zero) or "leader" (goal given)."""
+    history: int = 10
+    """Frames kept for the policy and privileged groups (10, 25 or 50 in the paper)."""
+    action_scale: float = 0.25
+    """Targets = default + action_scale * effort / kp * action."""
+    action_clip: float = 10.0
+    """Actions are clipped to ± this before scaling."""
+    seed: int = 0
+    """Seed of every per-world RNG."""
+    capture: bool = True
+    """Capture the env step as one graph."""
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    """Goal and applied-velocity sampling."""
+    rewards: RewardWeights = field(default_factory=RewardWeights)
+    """Reward weights."""
+    support: SupportConfig = field(default_factory=SupportConfig)
+    """Simulated human controller."""
+    terminations: TerminationConfig = field(default_factory=TerminationConfig)
+    """Episode end conditions."""
+    resets: ResetConfig = field(default_factory=ResetConfig)
+    """Initial state randomization."""
+    pushes: PushConfig = field(default_factory=PushConfig)
+    """End-effector pushes (WBC only)."""
+    nconmax: int | None = None
+    """Contacts per world (None: the world's default)."""
+    njmax: int | None = None
+    """Constraint rows per world (None: the world's default)."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("follower", "leader"):
+            raise ValueError(f"mode must be 'follower' or 'leader', got {self.mode!r}")
+        if self.history < 1:
+            raise ValueError(f"history must be at least 1 frame, got {self.history}")
+        if self.num_envs < 1:
+            raise ValueError(f"num_envs must be at least 1, got {self.num_envs}")
+        if self.decimation < 1:
+            raise ValueError(f"decimation must be at least 1, got {self.decimation}")
+        if self.action_scale <= 0 or self.action_clip <= 0:
+            raise ValueError("action_scale and action_clip must be positive")
+
+    @property
+    def is_carry(self) -> bool:
+        """Whether the scene carries an object."""
+        return self.scene.object is not None
+
+
+def wbc_config(**overrides) -> TaskConfig:
+    """Stage 1: the G1 alone, WBC command table."""
+    return TaskConfig(**overrides)
+
+
+def carry_config(object: str = "box", terrain: str = "flat", **overrides) -> TaskConfig:
+    """Stages 2-3: the closed-loop carry env with the carry command table."""
+    overrides.setdefault("commands", CARRY_COMMANDS)
+    return TaskConfig(scene=SceneConfig(object=object, terrain=terrain), **overrides)

@@ -1,0 +1,342 @@
+"""The env: task kernels wired around the MJWarp worlds into one captured step graph.
+
+Step order (all on device, one graph launch): actions → [support wrench → physics] × decimation →
+derived state → rewards → terminations → metrics → close finished episodes → masked reset →
+commands → observation frames → history rings. Every array is allocated once here; torch tensors are
+views of the warp arrays (or the other way round), so rsl-rl reads the env's memory directly.
+"""
+
+import mujoco
+import numpy as np
+import torch
+import warp as wp
+from tensordict import TensorDict
+
+from cola_warp.assets.scene import FOOT_BODIES, OBJECT_JOINTS, PALM_BODIES, Scene, build_scene
+from cola_warp.kernels import actions as K_act
+from cola_warp.kernels import commands as K_cmd
+from cola_warp.kernels import history as K_hist
+from cola_warp.kernels import metrics as K_met
+from cola_warp.kernels import observations as K_obs
+from cola_warp.kernels import resets as K_reset
+from cola_warp.kernels import rewards as K_rew
+from cola_warp.kernels import state as K_state
+from cola_warp.kernels import support as K_sup
+from cola_warp.kernels import terminations as K_term
+from cola_warp.tasks.config import CARRY_ONLY, WBC_ONLY, RewardWeights, TaskConfig
+from cola_warp.world import World, WorldConfig
+
+NUM_JOINTS = 29
+BASE_DIM = 15
+METRIC_NAMES = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force")
+FAILURE_NAMES = ("fell", "object_lost", "diverged")
+
+
+def _site(model: mujoco.MjModel, name: str) -> int:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+
+
+def _body(model: mujoco.MjModel, name: str) -> int:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+
+
+class ColaEnv:
+    """Batched env over `cfg.num_envs` worlds. `step(actions)` → (obs TensorDict, reward, done, extras)."""
+
+    def __init__(self, cfg: TaskConfig, scene: Scene | None = None):
+        self.cfg = cfg
+        self.scene = scene or build_scene(cfg.scene)
+        self.world = World(self.scene, WorldConfig(num_worlds=cfg.num_envs, device=cfg.device,
+                           decimation=cfg.decimation, nconmax=cfg.nconmax, njmax=cfg.njmax,
+                           capture=cfg.capture))  # fmt: skip
+        self.num_envs, self.device = cfg.num_envs, self.world.device
+        self.torch_device = torch.device("cuda" if self.device == "cuda" else self.device)
+        m = self.scene.model
+        self.dt = m.opt.timestep * cfg.decimation
+        self.max_episode_length = int(round(cfg.terminations.episode_seconds / self.dt))
+        self.has_object = int(self.scene.has_object)
+        self._layout(m)
+        self._allocate()
+        self._graph = None
+        self.world.pre_physics.append(self._launch_support)
+        self.world.randomize.append(self._launch_randomize)
+        with wp.ScopedDevice(self.device):
+            wp.launch(K_cmd.init_rng, self.num_envs, inputs=[cfg.seed], outputs=[self.rng])
+        self.reset()
+
+    # -- set-up ----------------------------------------------------------------------------------------
+    def _layout(self, m: mujoco.MjModel) -> None:
+        cfg = self.cfg
+        self.joint_names = [m.joint(m.actuator_trnid[i, 0]).name for i in range(m.nu)]
+        default = m.key_qpos[0, 7 : 7 + NUM_JOINTS].copy()
+        kp = m.actuator_gainprm[:, 0]
+        effort = m.actuator_forcerange[:, 1]
+        self.default_pose = default
+        self.action_scale = cfg.action_scale * effort / kp
+        rng = m.jnt_range[1 : 1 + NUM_JOINTS]
+        mid, half = rng.mean(1), (rng[:, 1] - rng[:, 0]) / 2
+        self.soft_lo, self.soft_hi = mid - 0.9 * half, mid + 0.9 * half
+        self.sites = wp.vec4i(*(_site(m, s) for s in ("left_foot", "right_foot", "left_palm", "right_palm")))
+        self.hand_bodies = wp.vec2i(*(_body(m, b) for b in PALM_BODIES))
+        self.foot_bodies = [_body(m, b) for b in FOOT_BODIES]
+        sc = cfg.scene
+        slope_tan = np.tan(np.deg2rad(sc.slope_deg)) if sc.terrain == "slope" else 0.0
+        self.slope = wp.vec2(1.0, float(slope_tan))
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        mujoco.mj_kinematics(m, d)
+        palms = [d.site_xpos[_site(m, s)] - d.qpos[:3] for s in ("left_palm", "right_palm")]
+        self.palm_default = np.array(palms)  # pelvis is level and heading +x at the keyframe
+        if self.has_object:
+            self.obj_body, self.support_body = _body(m, "object"), _body(m, "support")
+            j0 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINTS[0])
+            self.obj_first_joint, self.obj_slide_dof = j0, int(m.jnt_dofadr[j0])
+            sj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "support_free")
+            self.support_qpos, self.support_qvel = int(m.jnt_qposadr[sj]), int(m.jnt_dofadr[sj])
+            self.obj_first_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "object_box0")
+        else:
+            self.obj_body = self.support_body = -1
+            self.obj_first_joint = self.obj_slide_dof = self.support_qpos = self.support_qvel = 0
+            self.obj_first_geom = 0
+
+    def _allocate(self) -> None:
+        cfg, n, dev = self.cfg, self.num_envs, self.torch_device
+        L = cfg.history
+
+        def z(*shape, dtype=torch.float32):
+            return torch.zeros(*shape, dtype=dtype, device=dev)
+
+        def w(t, dtype=None):
+            return wp.from_torch(t, dtype=dtype) if dtype else wp.from_torch(t)
+
+        f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32, device=dev)  # noqa: E731
+        self.t_actions, self.t_last, self.t_prev, self.t_base_action = z(n, 29), z(n, 29), z(n, 29), z(n, 29)
+        self.t_default, self.t_scale = f32(self.default_pose), f32(self.action_scale)
+        self.t_soft_lo, self.t_soft_hi = f32(self.soft_lo), f32(self.soft_hi)
+        weights = self._weights()
+        self.reward_names = RewardWeights.names()
+        self.t_weights = f32(weights)
+        self.rng = wp.zeros(n, dtype=wp.uint32, device=self.device)
+        self.t_goal, self.t_applied = z(n, 4), z(n, 4)
+        self.t_ee_target, self.t_ee_goal = z(n, 2, 7), z(n, 2, 7)
+        self.t_step = z(n, dtype=torch.int32)
+        self.t_base = z(n, BASE_DIM)
+        self.t_foot_pos, self.t_foot_vel, self.t_palm_rel = z(n, 2, 3), z(n, 2, 3), z(n, 2, 3)
+        self.t_palm_default = f32(self.palm_default)
+        self.t_obj_pose, self.t_obj_quat, self.t_obj_vel = z(n, 3, 3), z(n, 4), z(n, 2, 3)
+        self.t_obj_quat[:, 3] = 1.0
+        self.t_fresh = torch.ones(n, dtype=torch.int32, device=dev)
+        self.t_air = z(n, 2)
+        self.t_terms, self.t_reward = z(n, K_rew.NUM_TERMS), z(n)
+        self.t_ep_sums, self.t_ep_done_sums = z(n, K_rew.NUM_TERMS), z(n, K_rew.NUM_TERMS)
+        self.t_metric_sums, self.t_metrics_done = z(n, K_met.NUM_METRICS), z(n, K_met.NUM_METRICS)
+        self.t_terminated, self.t_truncated = z(n, dtype=torch.int32), z(n, dtype=torch.int32)
+        self.t_failures = z(n, 3, dtype=torch.int32)
+        # support body (simulated human)
+        s = cfg.support
+        self.t_base_gains = f32([s.vel_kp, s.vel_ki, s.vel_kd, s.height_kp, s.height_kd, s.yaw_kp, s.yaw_kd,
+                               s.level_kp, s.level_kd])  # fmt: skip
+        self.t_gains = self.t_base_gains.repeat(n, 1)
+        self.t_comp_mass, self.t_effort, self.t_yaw_ref = z(n), z(n), z(n)
+        self.t_integ, self.t_prev_vel, self.t_acc = z(n, 2), z(n, 2), z(n, 2)
+        self.t_obj_length, self.t_obj_mass = z(n), z(n)
+        sc = self.scene
+        if self.has_object:
+            lengths = np.array([[o.length] for o in sc.objects])
+            self.t_mass_props = f32(np.hstack([sc.mass_props, lengths]))
+            self.t_boxes = f32(sc.boxes)
+            self.t_obj_ranges = f32([[*o.mass_range, *o.size_range] for o in sc.objects])
+            self.t_object_of_world = torch.arange(n, device=dev, dtype=torch.int32) % len(sc.objects)
+        # observations
+        self.policy_dim = L * K_obs.POLICY_FRAME + K_obs.COMMAND_DIM
+        self.priv_dim = L * K_obs.PRIV_FRAME + K_obs.PRIV_TAIL
+        self.t_policy_frame, self.t_priv_frame = z(n, K_obs.POLICY_FRAME), z(n, K_obs.PRIV_FRAME)
+        self.t_policy_ring, self.t_priv_ring = z(n, L, K_obs.POLICY_FRAME), z(n, L, K_obs.PRIV_FRAME)
+        self.t_policy, self.t_priv, self.t_critic = z(n, self.policy_dim), z(n, self.priv_dim), z(n, K_obs.CRITIC_DIM)
+        self.head = wp.zeros(1, dtype=int, device=self.device)
+        # warp views, made once
+        self.wv = {k[2:]: w(v) for k, v in vars(self).items() if k.startswith("t_") and isinstance(v, torch.Tensor)}
+        for k, dt in (("ee_target", wp.transform), ("ee_goal", wp.transform), ("foot_pos", wp.vec3),
+                      ("foot_vel", wp.vec3), ("palm_rel", wp.vec3), ("palm_default", wp.vec3),
+                      ("obj_pose", wp.vec3), ("obj_quat", wp.quat), ("obj_vel", wp.vec3), ("integ", wp.vec2),
+                      ("prev_vel", wp.vec2), ("acc", wp.vec2)):  # fmt: skip
+            self.wv[k] = w(getattr(self, "t_" + k), wp.transform if dt is wp.transform else dt)
+        self.wv["applied_vel"] = wp.array(ptr=self.t_applied.data_ptr(), dtype=wp.vec2, shape=(n,),
+                                          strides=(16,), device=self.device)  # fmt: skip
+        self.wv["applied_height"] = wp.array(ptr=self.t_applied.data_ptr() + 12, dtype=float, shape=(n,),
+                                             strides=(16,), device=self.device)  # fmt: skip
+        self.wv["applied_wz"] = wp.array(ptr=self.t_applied.data_ptr() + 8, dtype=float, shape=(n,),
+                                         strides=(16,), device=self.device)  # fmt: skip
+        self.obs = TensorDict({"policy": self.t_policy, "critic": self.t_critic}, batch_size=[n], device=dev)
+        if self.has_object:
+            self.obs["privileged"] = self.t_priv
+
+    def _weights(self) -> list[float]:
+        rw = self.cfg.rewards
+        off = (WBC_ONLY + ("track_lin_vel", "track_ang_vel")) if self.has_object else CARRY_ONLY
+        return [0.0 if name in off else v for name, v in zip(rw.names(), rw.values(), strict=True)]
+
+    # -- launches ----------------------------------------------------------------------------------------
+    def _launch_support(self) -> None:
+        if not self.has_object:
+            return
+        s, v, d = self.cfg.support, self.wv, self.world.data
+        g = float(-self.scene.model.opt.gravity[2])
+        wp.launch(K_sup.support_wrench, self.num_envs, inputs=[
+            d.qpos, d.qvel, self.support_qpos, self.support_qvel, self.support_body, float(self.scene.model.opt.timestep),
+            g, v["gains"], wp.vec3(s.force_cap, s.lift_cap, s.yaw_cap), s.acc_filter, v["comp_mass"],
+            v["applied_vel"], v["applied_height"], v["applied_wz"], v["integ"], v["prev_vel"], v["acc"],
+            v["yaw_ref"], v["effort"], d.xfrc_applied])  # fmt: skip
+
+    def _launch_randomize(self, mask: wp.array) -> None:
+        cfg, v, d, m = self.cfg, self.wv, self.world.data, self.world.model
+        wp.launch(K_reset.randomize_robot, self.num_envs, inputs=[mask, self.rng, cfg.resets.joint_noise,
+                  NUM_JOINTS, d.qpos, v["fresh"], v["air"]])  # fmt: skip
+        if self.has_object:
+            sp = cfg.support
+            wp.launch(K_reset.randomize_object, self.num_envs, inputs=[
+                mask, self.rng, int(cfg.resets.randomize_object), v["boxes"], v["mass_props"], v["obj_ranges"],
+                v["object_of_world"], self.obj_body, self.obj_first_geom, self.obj_first_joint, self.support_qpos,
+                wp.vec3(*self.scene.robot_end), float(cfg.scene.support_mass), sp.load_share, v["base_gains"],
+                wp.vec2(*sp.gain_range), d.qpos, m.body_mass, m.body_inertia, m.body_ipos, m.body_pos, m.geom_size,
+                m.geom_pos, m.geom_rbound, m.geom_aabb, m.jnt_pos, v["obj_length"], v["obj_mass"], v["comp_mass"],
+                v["gains"], v["integ"], v["prev_vel"], v["acc"], v["yaw_ref"], v["effort"]])  # fmt: skip
+
+    def _post_physics(self) -> None:
+        cfg, v, d = self.cfg, self.wv, self.world.data
+        n, tc = self.num_envs, cfg.terminations
+        wp.launch(K_state.derive_state, n, inputs=[
+            d.qpos, d.qvel, d.xpos, d.xquat, d.site_xpos, d.qfrc_passive, d.qfrc_constraint, self.sites,
+            self.obj_body, self.support_qvel, self.obj_slide_dof, self.dt, self.slope, v["obj_length"], v["fresh"]],
+            outputs=[v["base"], v["foot_pos"], v["foot_vel"], v["palm_rel"], v["obj_pose"], v["obj_quat"],
+                     v["obj_vel"]])  # fmt: skip
+        wp.launch(K_rew.compute_rewards, n, inputs=[
+            d.qpos, d.qacc, d.actuator_force, v["base"], v["foot_pos"], v["foot_vel"], v["palm_rel"],
+            v["palm_default"], v["obj_pose"], v["obj_vel"], v["goal"], v["applied"], v["ee_goal"], v["last"],
+            v["prev"], v["soft_lo"], v["soft_hi"], v["weights"], self.dt, self.slope, self.has_object],
+            outputs=[v["air"], v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
+        wp.launch(K_term.check_terminations, n, inputs=[
+            v["base"], v["obj_pose"], v["obj_quat"], self.world.bad, v["step"], self.max_episode_length,
+            tc.min_base_height, float(np.cos(tc.max_tilt)), float(np.cos(tc.max_object_tilt)), tc.max_end_drop,
+            self.has_object], outputs=[v["terminated"], v["truncated"], self.world.reset_mask,
+            v["failures"]])  # fmt: skip
+        if self.has_object:
+            wp.launch(K_met.accumulate_metrics, n, inputs=[v["base"], v["obj_pose"]], outputs=[v["metric_sums"]])
+        self._close_episodes()
+
+    def _close_episodes(self) -> None:
+        v, mask = self.wv, self.world.reset_mask
+        wp.launch(K_met.close_episodes, (self.num_envs, K_rew.NUM_TERMS),
+                  inputs=[mask, v["step"], self.dt, v["ep_sums"]], outputs=[v["ep_done_sums"]])  # fmt: skip
+        wp.launch(K_met.close_episodes, (self.num_envs, K_met.NUM_METRICS),
+                  inputs=[mask, v["step"], 1.0, v["metric_sums"]], outputs=[v["metrics_done"]])  # fmt: skip
+
+    def _begin_episodes(self) -> None:
+        """After the masked reset: commands (resampled for reset worlds), pushes, then observations."""
+        cfg, v, d, c = self.cfg, self.wv, self.world.data, self.cfg.commands
+        n, mask = self.num_envs, self.world.reset_mask
+        wp.launch(K_cmd.sample_commands, n, inputs=[
+            self.rng, mask, max(int(round(c.goal_period / self.dt)), 2), wp.vec2(*c.vx), wp.vec2(*c.vy),
+            wp.vec2(*c.wz), wp.vec2(*c.height), c.standing_fraction, c.applied_noise, c.ee_cube, c.ee_cone,
+            c.ee_slerp_rate, v["step"]], outputs=[v["goal"], v["applied"], v["ee_target"], v["ee_goal"]])  # fmt: skip
+        if not self.has_object and cfg.pushes.max_force > 0:
+            wp.launch(K_reset.push_hands, n, inputs=[self.rng, cfg.pushes.probability, cfg.pushes.max_force,
+                      self.hand_bodies], outputs=[d.xfrc_applied])  # fmt: skip
+        self._observe(mask)
+
+    def _observe(self, mask: wp.array) -> None:
+        v, d, n, L = self.wv, self.world.data, self.num_envs, self.cfg.history
+        show_goal = int(not self.has_object or self.cfg.mode == "leader")
+        wp.launch(K_obs.policy_frame, n, inputs=[d.qpos, d.qvel, v["default"], v["last"]],
+                  outputs=[v["policy_frame"]])  # fmt: skip
+        wp.launch(K_hist.push_and_read, (n, K_obs.POLICY_FRAME), inputs=[v["policy_frame"], mask, self.head],
+                  outputs=[v["policy_ring"], v["policy"]])  # fmt: skip
+        wp.launch(K_obs.command_tail, n, inputs=[v["goal"], v["ee_goal"], show_goal, int(not self.has_object),
+                  L * K_obs.POLICY_FRAME], outputs=[v["policy"]])  # fmt: skip
+        if self.has_object:
+            wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, v["obj_pose"], v["obj_quat"], v["obj_vel"]],
+                      outputs=[v["priv_frame"]])  # fmt: skip
+            wp.launch(K_hist.push_and_read, (n, K_obs.PRIV_FRAME), inputs=[v["priv_frame"], mask, self.head],
+                      outputs=[v["priv_ring"], v["priv"]])  # fmt: skip
+            wp.launch(K_obs.privileged_tail, n, inputs=[v["obj_mass"], v["obj_length"], v["applied"],
+                      L * K_obs.PRIV_FRAME], outputs=[v["priv"]])  # fmt: skip
+        wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, v["base"], v["foot_pos"], v["air"]],
+                  outputs=[v["critic"]])  # fmt: skip
+        wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])
+
+    def _step_body(self) -> None:
+        v, d = self.wv, self.world.data
+        wp.launch(K_act.apply_actions, (self.num_envs, NUM_JOINTS), inputs=[
+            v["actions"], v["base_action"], int(self._use_base_action), self.cfg.action_clip, v["scale"],
+            v["default"]], outputs=[v["last"], v["prev"], d.ctrl])  # fmt: skip
+        self.world.physics()
+        self._post_physics()
+        self.world.reset_masked()
+        self._begin_episodes()
+
+    def _reset_body(self) -> None:
+        self.wv["step"].zero_()
+        self.world.reset_masked()
+        self._begin_episodes()
+
+    # -- public API ---------------------------------------------------------------------------------------
+    _use_base_action = False
+
+    def reset(self) -> TensorDict:
+        """Resets every world (episode counters, commands and histories too); returns the observations."""
+        self.world.reset_mask.fill_(1)
+        with wp.ScopedDevice(self.device):
+            self._reset_body()
+        return self.obs
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """One policy step for every world; finished worlds are reset inside the same graph."""
+        if actions.shape != (self.num_envs, NUM_JOINTS):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {tuple(actions.shape)}")
+        self.t_actions.copy_(actions)
+        if self._graph is None and self.cfg.capture:
+            self._capture()
+        self.world.replay(self._graph, self._step_body)
+        return self.obs, self.t_reward, self.world.reset_mask_t, self.extras()
+
+    def _capture(self) -> None:
+        """Compiles every kernel (a step on saved state), restores that state, then captures the step."""
+        saved = {k: t.clone() for k, t in vars(self).items() if k.startswith("t_") and isinstance(t, torch.Tensor)}
+        world = {k: getattr(self.world, k).clone() for k in ("qpos", "qvel", "ctrl", "xfrc_applied")}
+        rng, head = wp.clone(self.rng), wp.clone(self.head)
+        with wp.ScopedDevice(self.device):
+            self._step_body()
+        for k, t in saved.items():
+            getattr(self, k).copy_(t)
+        for k, t in world.items():
+            getattr(self.world, k).copy_(t)
+        wp.copy(self.rng, rng)
+        wp.copy(self.head, head)
+        self.world.replay(None, self.world.refresh_kinematics)
+        self._graph = self.world.capture(self._step_body)
+
+    def extras(self) -> dict:
+        """time_outs, per-term episode reward rates and the paper's metrics of the episodes that just ended.
+
+        Values are device tensors (no host sync); `episode` entries are means over the finished worlds
+        (NaN when none finished this step).
+        """
+        done = self.world.reset_mask_t.bool()
+        count = done.sum().clamp(min=1)
+
+        def finished_mean(t: torch.Tensor) -> torch.Tensor:
+            return (t * done[:, None]).sum(0) / count
+
+        rew = finished_mean(self.t_ep_done_sums)
+        episode = {f"rew_{name}": rew[i] for i, name in enumerate(self.reward_names) if self.t_weights[i] != 0}
+        if self.has_object:
+            met = finished_mean(self.t_metrics_done)
+            episode.update({f"metric_{name}": met[i] for i, name in enumerate(METRIC_NAMES)})
+        fail = self.t_failures.sum(0)
+        episode.update({f"term_{name}": fail[i] for i, name in enumerate(FAILURE_NAMES)})
+        return {"time_outs": self.t_truncated.bool(), "episode": episode, "num_finished": done.sum()}
+
+    @property
+    def observation_dims(self) -> dict[str, int]:
+        """Width of every observation group."""
+        return {k: int(v.shape[1]) for k, v in self.obs.items()}

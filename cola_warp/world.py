@@ -1,0 +1,205 @@
+"""N MuJoCo-Warp worlds of one scene: device arrays, zero-copy torch views, one captured step graph."""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import mujoco
+import mujoco_warp as mjw
+import numpy as np
+import torch
+import warp as wp
+
+from cola_warp.assets.scene import Scene
+
+RandomizeHook = Callable[[wp.array], None]
+"""Launches kernels that randomize the worlds flagged in the given (num_worlds,) int32 mask."""
+
+BATCHED_FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_pos", "geom_size", "geom_pos", "geom_rbound",
+                  "geom_aabb", "jnt_pos")  # fmt: skip
+"""Model fields given one row per world when the scene carries an object (mass and size randomization)."""
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """How many worlds, where, and how much room for contacts and constraints."""
+
+    num_worlds: int = 4
+    """Number of parallel worlds."""
+    device: str = "cpu"
+    """Warp device: "cpu", "cuda" or "cuda:N"."""
+    decimation: int = 4
+    """Physics steps per `step()` call."""
+    nconmax: int | None = None
+    """Contacts allocated per world; None picks a size for the scene."""
+    njmax: int | None = None
+    """Constraint rows allocated per world; None picks a size for the scene."""
+    capture: bool = True
+    """Capture `step()` and `reset()` as graphs (False runs kernel by kernel, for debugging)."""
+    max_speed: float = 1e3
+    """A world whose |qvel| exceeds this (or that is non-finite) is flagged as diverged."""
+
+
+def check_device(device: str) -> str:
+    """Validates a warp device name; a CUDA request on a machine without a GPU says what to pass instead."""
+    if device != "cpu" and not (device == "cuda" or device.startswith("cuda:")):
+        raise ValueError(f"unknown device {device!r}; pass 'cpu', 'cuda' or 'cuda:N'")
+    if device.startswith("cuda") and not wp.is_cuda_available():
+        raise RuntimeError(f"device {device!r} was asked for but this machine has no CUDA GPU; pass --device cpu")
+    if device.startswith("cuda:") and int(device.split(":")[1]) >= wp.get_cuda_device_count():
+        raise RuntimeError(f"device {device!r} does not exist; this machine has {wp.get_cuda_device_count()} GPU(s)")
+    return device
+
+
+@wp.kernel
+def _keyframe_kernel(
+    mask: wp.array[wp.int32],
+    key_qpos: wp.array2d[float],
+    key_ctrl: wp.array2d[float],
+    qpos: wp.array2d[float],
+    qvel: wp.array2d[float],
+    ctrl: wp.array2d[float],
+):
+    w = wp.tid()
+    if mask[w] == 0:
+        return
+    for i in range(qpos.shape[1]):
+        qpos[w, i] = key_qpos[0, i]
+    for i in range(qvel.shape[1]):
+        qvel[w, i] = 0.0
+    for i in range(ctrl.shape[1]):
+        ctrl[w, i] = key_ctrl[0, i]
+
+
+@wp.kernel
+def _health_kernel(qpos: wp.array2d[float], qvel: wp.array2d[float], overflow: wp.array[int], max_speed: float,
+                   bad: wp.array[wp.int32]):  # fmt: skip
+    w = wp.tid()
+    flag = wp.int32(0)
+    for i in range(qpos.shape[1]):
+        if not wp.isfinite(qpos[w, i]):
+            flag = wp.int32(1)
+    for i in range(qvel.shape[1]):
+        v = qvel[w, i]
+        if not wp.isfinite(v) or wp.abs(v) > max_speed:
+            flag = wp.int32(1)
+    if overflow[w] != 0:
+        flag = wp.int32(1)
+    bad[w] = flag
+
+
+class World:
+    """MJWarp Model/Data for `num_worlds` copies of a scene, with torch views made once."""
+
+    def __init__(self, scene: Scene, cfg: WorldConfig | None = None):
+        cfg = cfg or WorldConfig()
+        if cfg.num_worlds < 1:
+            raise ValueError(f"num_worlds must be at least 1, got {cfg.num_worlds}")
+        if cfg.decimation < 1:
+            raise ValueError(f"decimation must be at least 1, got {cfg.decimation}")
+        self.cfg, self.scene, self.mjm = cfg, scene, scene.model
+        self.device = check_device(cfg.device)
+        self.num_worlds, self.decimation = cfg.num_worlds, cfg.decimation
+        n = cfg.num_worlds
+        nconmax = cfg.nconmax or (64 if scene.has_object else 48)
+        njmax = cfg.njmax or (4 * nconmax + 40)
+        mjd = mujoco.MjData(self.mjm)
+        mujoco.mj_resetDataKeyframe(self.mjm, mjd, 0)
+        mujoco.mj_forward(self.mjm, mjd)
+        batch = {f: n for f in BATCHED_FIELDS} if scene.has_object else {}
+        with wp.ScopedDevice(self.device):
+            self.model = mjw.put_model(self.mjm, batch_sizes=batch)
+            self.data = mjw.put_data(self.mjm, mjd, nworld=n, nconmax=nconmax, njmax=njmax)
+            self.reset_mask = wp.zeros(n, dtype=wp.int32)
+            self.bad = wp.zeros(n, dtype=wp.int32)
+        self.pre_physics: list[Callable[[], None]] = []
+        self.randomize: list[RandomizeHook] = []
+        self._step_graph = self._reset_graph = None
+        d = self.data
+        t = wp.to_torch
+        self.qpos, self.qvel, self.ctrl, self.qacc = t(d.qpos), t(d.qvel), t(d.ctrl), t(d.qacc)
+        self.xfrc_applied = t(d.xfrc_applied)
+        self.xpos, self.xquat, self.cvel = t(d.xpos), t(d.xquat), t(d.cvel)
+        self.site_xpos, self.sensordata = t(d.site_xpos), t(d.sensordata)
+        self.actuator_force, self.qfrc_constraint = t(d.actuator_force), t(d.qfrc_constraint)
+        self.geom_xpos, self.geom_xmat = t(d.geom_xpos), t(d.geom_xmat)
+        self.bad_worlds, self.reset_mask_t = t(self.bad), t(self.reset_mask)
+
+    # -- kernels in order (uncaptured bodies, reused inside every graph) --------------------------------
+    def physics(self) -> None:
+        """`decimation` physics steps, each after the registered pre-physics launches (e.g. support forces)."""
+        for _ in range(self.decimation):
+            for launch in self.pre_physics:
+                launch()
+            mjw.step(self.model, self.data)
+        wp.launch(_health_kernel, self.num_worlds, inputs=[self.data.qpos, self.data.qvel, self.data.overflow,
+                  self.cfg.max_speed], outputs=[self.bad], device=self.device)  # fmt: skip
+
+    def reset_masked(self) -> None:
+        """Resets the worlds flagged in `reset_mask` to the keyframe, randomizes them, recomputes kinematics."""
+        m, d = self.model, self.data
+        wp.launch(_keyframe_kernel, self.num_worlds, inputs=[self.reset_mask, m.key_qpos, m.key_ctrl],
+                  outputs=[d.qpos, d.qvel, d.ctrl], device=self.device)  # fmt: skip
+        mjw.reset_data(m, d, self.reset_mask)
+        wp.launch(_keyframe_kernel, self.num_worlds, inputs=[self.reset_mask, m.key_qpos, m.key_ctrl],
+                  outputs=[d.qpos, d.qvel, d.ctrl], device=self.device)  # fmt: skip
+        for hook in self.randomize:
+            hook(self.reset_mask)
+        self.refresh_kinematics()
+
+    def refresh_kinematics(self) -> None:
+        """Positions, orientations and velocities of every body from qpos/qvel (all worlds)."""
+        mjw.kinematics(self.model, self.data)
+        mjw.com_pos(self.model, self.data)
+        mjw.com_vel(self.model, self.data)
+
+    # -- public API ----------------------------------------------------------------------------------------
+    def capture(self, fn: Callable[[], None]):
+        """Runs `fn` once to compile its kernels, then captures it as a graph (None when capture is off)."""
+        if not self.cfg.capture:
+            return None
+        with wp.ScopedDevice(self.device):
+            wp.load_module(device=self.device)
+            with wp.ScopedCapture(device=self.device, force_module_load=False) as cap:
+                fn()
+        return cap.graph
+
+    def replay(self, graph, fn: Callable[[], None]) -> None:
+        """Launches a captured graph, or calls `fn` directly when capture is off."""
+        if graph is None:
+            with wp.ScopedDevice(self.device):
+                fn()
+        else:
+            wp.capture_launch(graph)
+
+    def warmup(self) -> None:
+        """Compiles every kernel the step and the reset use, without changing the state of any world."""
+        state = {k: v.clone() for k, v in (("qpos", self.qpos), ("qvel", self.qvel), ("ctrl", self.ctrl))}
+        with wp.ScopedDevice(self.device):
+            self.physics()
+            self.reset_mask.zero_()
+            self.reset_masked()
+        for k, v in state.items():
+            getattr(self, k).copy_(v)
+        with wp.ScopedDevice(self.device):
+            self.refresh_kinematics()
+
+    def step(self) -> None:
+        """Advances every world by `decimation` physics steps (one graph launch when captured)."""
+        if self._step_graph is None and self.cfg.capture:
+            self.warmup()
+            self._step_graph = self.capture(self.physics)
+        self.replay(self._step_graph, self.physics)
+
+    def reset(self, mask: torch.Tensor | np.ndarray | None = None) -> None:
+        """Resets the masked worlds (all when mask is None) to the keyframe with the randomization hooks."""
+        if mask is None:
+            self.reset_mask.fill_(1)
+        else:
+            mask = torch.as_tensor(mask, device=self.reset_mask_t.device)
+            if mask.shape != (self.num_worlds,):
+                raise ValueError(f"reset mask must have shape ({self.num_worlds},), got {tuple(mask.shape)}")
+            self.reset_mask_t.copy_(mask.to(torch.int32))
+        if self._reset_graph is None and self.cfg.capture:
+            self.warmup()
+            self._reset_graph = self.capture(self.reset_masked)
+        self.replay(self._reset_graph, self.reset_masked)
