@@ -11,6 +11,10 @@ import warp as wp
 
 from cola_warp.assets.scene import Scene
 
+SERIOUS_OVERFLOW = (mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ | mjw.OverflowType.BROADPHASE
+                    | mjw.OverflowType.NARROWPHASE)  # fmt: skip
+"""Overflows that flag a world as unhealthy (contacts or constraint rows were dropped)."""
+
 RandomizeHook = Callable[[wp.array], None]
 """Launches kernels that randomize the worlds flagged in the given (num_worlds,) int32 mask."""
 
@@ -71,8 +75,8 @@ def _keyframe_kernel(
 
 
 @wp.kernel
-def _health_kernel(qpos: wp.array2d[float], qvel: wp.array2d[float], overflow: wp.array[int], max_speed: float,
-                   bad: wp.array[wp.int32]):  # fmt: skip
+def _health_kernel(qpos: wp.array2d[float], qvel: wp.array2d[float], overflow: wp.array[int], serious: int,
+                   max_speed: float, bad: wp.array[wp.int32]):  # fmt: skip
     w = wp.tid()
     flag = wp.int32(0)
     for i in range(qpos.shape[1]):
@@ -82,7 +86,7 @@ def _health_kernel(qpos: wp.array2d[float], qvel: wp.array2d[float], overflow: w
         v = qvel[w, i]
         if not wp.isfinite(v) or wp.abs(v) > max_speed:
             flag = wp.int32(1)
-    if overflow[w] != 0:
+    if (overflow[w] & serious) != 0:
         flag = wp.int32(1)
     bad[w] = flag
 
@@ -108,6 +112,9 @@ class World:
         batch = {f: n for f in BATCHED_FIELDS} if scene.has_object else {}
         with wp.ScopedDevice(self.device):
             self.model = mjw.put_model(self.mjm, batch_sizes=batch)
+            # print (device printf) only the overflows that lose contacts or constraints; solver and
+            # line-search iteration limits are routine at these iteration counts
+            self.model.opt.warn_overflow = int(SERIOUS_OVERFLOW)
             self.data = mjw.put_data(self.mjm, mjd, nworld=n, nconmax=nconmax, njmax=njmax)
             self.reset_mask = wp.zeros(n, dtype=wp.int32)
             self.bad = wp.zeros(n, dtype=wp.int32)
@@ -132,10 +139,14 @@ class World:
                 launch()
             mjw.step(self.model, self.data)
         wp.launch(_health_kernel, self.num_worlds, inputs=[self.data.qpos, self.data.qvel, self.data.overflow,
-                  self.cfg.max_speed], outputs=[self.bad], device=self.device)  # fmt: skip
+                  int(SERIOUS_OVERFLOW), self.cfg.max_speed], outputs=[self.bad], device=self.device)  # fmt: skip
 
-    def reset_masked(self) -> None:
-        """Resets the worlds flagged in `reset_mask` to the keyframe, randomizes them, recomputes kinematics."""
+    def reset_masked(self, refresh: bool = True) -> None:
+        """Resets the worlds flagged in `reset_mask` to the keyframe and randomizes them.
+
+        With `refresh`, body poses and velocities of every world are recomputed; the env step skips
+        that (it costs a kinematics pass over all worlds) since the next physics step recomputes them.
+        """
         m, d = self.model, self.data
         wp.launch(_keyframe_kernel, self.num_worlds, inputs=[self.reset_mask, m.key_qpos, m.key_ctrl],
                   outputs=[d.qpos, d.qvel, d.ctrl], device=self.device)  # fmt: skip
@@ -144,7 +155,8 @@ class World:
                   outputs=[d.qpos, d.qvel, d.ctrl], device=self.device)  # fmt: skip
         for hook in self.randomize:
             hook(self.reset_mask)
-        self.refresh_kinematics()
+        if refresh:
+            self.refresh_kinematics()
 
     def refresh_kinematics(self) -> None:
         """Positions, orientations and velocities of every body from qpos/qvel (all worlds)."""

@@ -184,7 +184,10 @@ def _set_weld_relpose(spec: mujoco.MjSpec, model: mujoco.MjModel, data: mujoco.M
     obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
     for eq in spec.equalities:
         palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, eq.name1)
-        rel_pos = data.xmat[palm].reshape(3, 3).T @ (data.xpos[obj] - data.xpos[palm])
+        # MuJoCo's weld compares relpose's position (in the palm frame) with the anchor point (in the
+        # object frame), so the relpose position is that of the anchor, not of the object origin
+        anchor = data.xpos[obj] + data.xmat[obj].reshape(3, 3) @ np.array(eq.data[:3])
+        rel_pos = data.xmat[palm].reshape(3, 3).T @ (anchor - data.xpos[palm])
         inv, rel_quat = np.zeros(4), np.zeros(4)
         mujoco.mju_negQuat(inv, data.xquat[palm])
         mujoco.mju_mulQuat(rel_quat, inv, data.xquat[obj])

@@ -83,4 +83,6 @@ def sample_commands(
         p = wp.lerp(wp.transform_get_translation(cur), wp.transform_get_translation(tgt), ee_rate)
         r = wp.quat_slerp(wp.transform_get_rotation(cur), wp.transform_get_rotation(tgt), ee_rate)
         ee_goal[w, h] = wp.transform(p, r)
+    if reset[w] != 0:
+        step_count[w] = 0  # a new episode starts (its time-out counter with it)
     rng[w] = state

@@ -3,9 +3,9 @@ history rings, and the per-step tails (command, object facts, critic extras) wri
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
-
 from cola_warp.kernels.common import qpos_quat, yaw_of, yaw_quat
+
+wp.set_module_options({"enable_backward": False})
 
 POLICY_FRAME = 97  # joint pos 29, joint vel 29, root ang vel 3, root quat 4, gravity 3, last action 29
 COMMAND_DIM = 18  # vx, vy, wz, h, then per hand EE position offset 3 and quaternion (w-first) 4
@@ -68,17 +68,27 @@ def privileged_frame(
     obj_pose: wp.array2d[wp.vec3],
     obj_quat: wp.array[wp.quat],
     obj_vel: wp.array2d[wp.vec3],
+    fresh: wp.array[wp.int32],
+    reset_end: wp.vec3,
     frame: wp.array2d[float],
 ):
-    """Object state in the robot's heading frame, relative to the pelvis."""
+    """Object state in the robot's heading frame, relative to the pelvis. Just-reset worlds use the
+    reset pose (object level at the palms, at rest): their body poses are recomputed by the next step."""
     w = wp.tid()
     q = qpos_quat(qpos, w, 3)
     heading = yaw_quat(yaw_of(q))
     root = wp.vec3(qpos[w, 0], qpos[w, 1], qpos[w, 2])
-    p = wp.quat_rotate_inv(heading, obj_pose[w, 2] - root)
-    r = wp.quat_inverse(heading) * obj_quat[w]
+    origin = obj_pose[w, 2]
+    rot = obj_quat[w]
     v = wp.quat_rotate_inv(heading, obj_vel[w, 0])
     om = wp.quat_rotate_inv(heading, obj_vel[w, 1])
+    if fresh[w] != 0:
+        origin = reset_end
+        rot = wp.quat_identity()
+        v = wp.vec3(0.0)
+        om = wp.vec3(0.0)
+    p = wp.quat_rotate_inv(heading, origin - root)
+    r = wp.quat_inverse(heading) * rot
     for i in range(3):
         frame[w, i] = p[i]
         frame[w, 7 + i] = v[i]

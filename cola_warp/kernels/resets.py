@@ -3,9 +3,9 @@ its geometry in the batched model fields), support-body gains and controller sta
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
-
 from cola_warp.kernels.commands import uniform
+
+wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel
@@ -74,8 +74,8 @@ def randomize_object(
         return
     state = rng[w]
     o = object_of_world[w]
-    sm = float(1.0)
-    sl = float(1.0)
+    sm = 1.0
+    sl = 1.0
     if randomize != 0:
         sm = uniform(state, ranges[o, 0], ranges[o, 1])
         sl = uniform(state, ranges[o, 2], ranges[o, 3])

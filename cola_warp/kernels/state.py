@@ -4,9 +4,9 @@ Velocities of feet and object are finite differences over the policy step."""
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
-
 from cola_warp.kernels.common import qpos_quat, terrain_height
+
+wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel

@@ -8,9 +8,9 @@ support body; the human's effort is accumulated for the metrics.
 
 import warp as wp
 
-wp.set_module_options({"enable_backward": False})
-
 from cola_warp.kernels.common import qpos_quat, yaw_of
+
+wp.set_module_options({"enable_backward": False})
 
 # gains[w, :] layout
 VEL_KP, VEL_KI, VEL_KD, H_KP, H_KD, YAW_KP, YAW_KD, LVL_KP, LVL_KD = range(9)

@@ -57,7 +57,7 @@ CARRY_COMMANDS = CommandConfig(vx=(-0.6, 1.0), vy=(-0.3, 0.3), wz=(-0.8, 0.8), h
 class RewardWeights:
     """Weight of every reward term (0 disables a term); each term is multiplied by the policy dt."""
 
-    track_lin_vel: float = 1.0
+    track_lin_vel: float = 2.0
     """exp(-|v_xy - v_cmd|^2 / 0.25): base velocity tracking (WBC: goal; carry: applied velocity)."""
     track_ang_vel: float = 1.0
     """exp(-(w_z - w_cmd)^2 / 0.25): yaw-rate tracking."""
@@ -65,9 +65,9 @@ class RewardWeights:
     """exp(-(h - h_cmd)^2 / 0.01): root height tracking (WBC only)."""
     ee_tracking: float = 0.5
     """exp(-|p_ee - p_goal|^2 / 0.01) summed over both hands (WBC only)."""
-    action_rate: float = -0.01
+    action_rate: float = -0.005
     """|a_t - a_{t-1}|^2."""
-    joint_acc: float = -2.5e-7
+    joint_acc: float = -1e-7
     """|qacc|^2 over the robot joints."""
     torques: float = -1e-5
     """|tau|^2 over the robot actuators."""
@@ -79,7 +79,7 @@ class RewardWeights:
     """Sum over feet in contact of |v_foot,xy|^2."""
     feet_air_time: float = 0.5
     """Sum over feet of (air time - 0.4 s) at touch-down, while commanded to move."""
-    alive: float = 0.5
+    alive: float = 1.0
     """1 per step alive."""
     obj_lin_vel: float = 1.0
     """Carry: exp(-|v_com,xy - v_applied|)."""

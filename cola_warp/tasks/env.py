@@ -183,8 +183,9 @@ class ColaEnv:
         s, v, d = self.cfg.support, self.wv, self.world.data
         g = float(-self.scene.model.opt.gravity[2])
         wp.launch(K_sup.support_wrench, self.num_envs, inputs=[
-            d.qpos, d.qvel, self.support_qpos, self.support_qvel, self.support_body, float(self.scene.model.opt.timestep),
-            g, v["gains"], wp.vec3(s.force_cap, s.lift_cap, s.yaw_cap), s.acc_filter, v["comp_mass"],
+            d.qpos, d.qvel, self.support_qpos, self.support_qvel, self.support_body,
+            float(self.scene.model.opt.timestep), g, v["gains"], wp.vec3(s.force_cap, s.lift_cap, s.yaw_cap),
+            s.acc_filter, v["comp_mass"],
             v["applied_vel"], v["applied_height"], v["applied_wz"], v["integ"], v["prev_vel"], v["acc"],
             v["yaw_ref"], v["effort"], d.xfrc_applied])  # fmt: skip
 
@@ -254,7 +255,8 @@ class ColaEnv:
         wp.launch(K_obs.command_tail, n, inputs=[v["goal"], v["ee_goal"], show_goal, int(not self.has_object),
                   L * K_obs.POLICY_FRAME], outputs=[v["policy"]])  # fmt: skip
         if self.has_object:
-            wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, v["obj_pose"], v["obj_quat"], v["obj_vel"]],
+            wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, v["obj_pose"], v["obj_quat"], v["obj_vel"],
+                      v["fresh"], wp.vec3(*self.scene.robot_end)],
                       outputs=[v["priv_frame"]])  # fmt: skip
             wp.launch(K_hist.push_and_read, (n, K_obs.PRIV_FRAME), inputs=[v["priv_frame"], mask, self.head],
                       outputs=[v["priv_ring"], v["priv"]])  # fmt: skip
@@ -271,7 +273,7 @@ class ColaEnv:
             v["default"]], outputs=[v["last"], v["prev"], d.ctrl])  # fmt: skip
         self.world.physics()
         self._post_physics()
-        self.world.reset_masked()
+        self.world.reset_masked(refresh=False)
         self._begin_episodes()
 
     def _reset_body(self) -> None:

@@ -1,0 +1,85 @@
+"""`python -m cola_warp.bench`: raw captured physics vs the full env step, in the same run.
+
+Physics steps/s counts world-steps (worlds x physics steps per second). Env steps/s counts
+world-policy-steps; `ratio` = env steps/s x decimation / physics steps/s of the same scene.
+"""
+
+import argparse
+import json
+import time
+
+import torch
+import warp as wp
+
+from cola_warp.assets.objects import OBJECTS
+from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.tasks import ColaEnv, carry_config, wbc_config
+from cola_warp.world import World, WorldConfig
+
+
+def _sync(device: str) -> None:
+    wp.synchronize_device(device)
+
+
+def time_physics(obj: str | None, num_worlds: int, device: str, steps: int) -> float:
+    """World-steps/s of the captured physics step (decimation 1), robot holding the home targets."""
+    world = World(build_scene(SceneConfig(object=obj)), WorldConfig(num_worlds=num_worlds, device=device, decimation=1))
+    world.reset()
+    for _ in range(10):
+        world.step()
+    _sync(device)
+    t = time.perf_counter()
+    for _ in range(steps):
+        world.step()
+    _sync(device)
+    return num_worlds * steps / (time.perf_counter() - t)
+
+
+def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> float:
+    """Env-steps/s of the captured env step with zero actions."""
+    common = dict(num_envs=num_worlds, device=device)
+    cfg = carry_config(obj, **common) if obj else wbc_config(**common)
+    env = ColaEnv(cfg)
+    actions = torch.zeros(num_worlds, 29, device=env.torch_device)
+    for _ in range(5):
+        env.step(actions)
+    _sync(device)
+    t = time.perf_counter()
+    for _ in range(steps):
+        env.step(actions)
+    _sync(device)
+    return num_worlds * steps / (time.perf_counter() - t)
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
+    p.add_argument("--num-worlds", type=int, nargs="+", default=[4], help="one or more world counts")
+    p.add_argument("--objects", nargs="+", default=["none", *OBJECTS], help="'none' is the G1 alone")
+    p.add_argument("--steps", type=int, default=None, help="timed steps (default: 200 on CUDA, 20 on CPU)")
+    p.add_argument("--physics-only", action="store_true", help="skip the env measurement")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    args = p.parse_args(argv)
+    wp.config.quiet = True
+    steps = args.steps or (200 if args.device.startswith("cuda") else 20)
+    decimation = 4
+    rows = []
+    for n in args.num_worlds:
+        for name in args.objects:
+            obj = None if name == "none" else name
+            phys = time_physics(obj, n, args.device, steps * decimation)
+            row = {"scene": name, "worlds": n, "physics_steps_per_s": phys}
+            if not args.physics_only:
+                env = time_env(obj, n, args.device, steps)
+                row.update(env_steps_per_s=env, ratio=env * decimation / phys)
+            rows.append(row)
+            if not args.json:
+                extra = f"  env {row['env_steps_per_s']:>12,.0f}/s  ratio {row['ratio']:.3f}" if "ratio" in row else ""
+                print(f"{name:>10} {n:>7} worlds  physics {phys:>12,.0f}/s{extra}", flush=True)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    return rows
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""rsl-rl training of the three COLA stages: WBC (PPO), residual teacher (PPO), student (distillation)."""

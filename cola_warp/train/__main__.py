@@ -1,0 +1,63 @@
+"""`python -m cola_warp.train {wbc,teacher,student,export}`: the three COLA stages on rsl-rl."""
+
+import argparse
+import sys
+from pathlib import Path
+
+import warp as wp
+
+from cola_warp.train.stages import BASELINES, STAGES, TrainArgs
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m cola_warp.train", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    for stage in STAGES:
+        s = sub.add_parser(stage, help=f"train the {stage} stage")
+        s.add_argument("--mode", choices=["follower", "leader"], default="leader")
+        s.add_argument("--object", default="box", help="box, rod, stretcher, desk or mixed")
+        s.add_argument("--terrain", choices=["flat", "slope"], default="flat")
+        s.add_argument("--num-envs", type=int, default=4096, help="worlds (per GPU under torchrun)")
+        s.add_argument("--device", default="cuda")
+        s.add_argument("--max-iterations", type=int, default=1500)
+        s.add_argument("--history", type=int, default=None, help="default 10 (25 for the student)")
+        s.add_argument("--seed", type=int, default=0)
+        s.add_argument("--base", default=None, help="previous stage checkpoint (teacher: WBC; student: teacher)")
+        s.add_argument("--baseline", choices=BASELINES, default="none")
+        s.add_argument("--resume", default=None, help="checkpoint of this stage to continue from")
+        s.add_argument("--run-dir", default=None, help="default runs/<stage>")
+        s.add_argument("--save-interval", type=int, default=50)
+        s.add_argument("--torch-compile", default=None, help="rsl-rl torch_compile_mode")
+    e = sub.add_parser("export", help="export a checkpoint to ONNX and TorchScript with metadata")
+    e.add_argument("checkpoint")
+    e.add_argument("--out", default=None, help="folder (default: next to the checkpoint)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    wp.config.quiet = True
+    try:
+        if args.command == "export":
+            from cola_warp.train.export import export_checkpoint
+
+            for path in export_checkpoint(args.checkpoint, args.out):
+                print(path)
+            return 0
+        from cola_warp.train.runner import train
+
+        a = TrainArgs(stage=args.command, mode=args.mode, object=args.object, terrain=args.terrain,
+                      num_envs=args.num_envs, device=args.device, max_iterations=args.max_iterations,
+                      history=args.history, seed=args.seed, base=args.base, baseline=args.baseline,
+                      save_interval=args.save_interval, torch_compile=args.torch_compile)  # fmt: skip
+        run_dir = Path(args.run_dir or f"runs/{args.command}")
+        final = train(a, run_dir, resume=args.resume)
+        print(f"checkpoint: {final}")
+        return 0
+    except (ValueError, RuntimeError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,64 @@
+"""Checkpoints: atomic writes, the run's layout recorded, mismatches named on load."""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def layout(stage: str, mode: str, history: int, obs_dims: dict[str, int], num_actions: int) -> dict:
+    """What a checkpoint must agree on with the run that loads it."""
+    return {"stage": stage, "mode": mode, "history": history, "obs_dims": dict(obs_dims), "num_actions": num_actions}
+
+
+def atomic_save(obj: dict, path: str | Path) -> None:
+    """Writes to a temporary file in the same folder, then renames: a kill never leaves half a file."""
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def check_layout(ckpt: dict, expected: dict, path: str, stage_from: str | None = None) -> None:
+    """Raises ValueError naming the first mismatch between a checkpoint's layout and the expected one.
+
+    `stage_from` checks only that the checkpoint is of that stage (loading the previous stage).
+    """
+    got = (ckpt.get("infos") or {}).get("layout")
+    if got is None:
+        raise ValueError(f"{path} is not a cola_warp checkpoint (no layout recorded)")
+    if stage_from is not None:
+        if got["stage"] != stage_from:
+            raise ValueError(f"{path} is a {got['stage']!r} checkpoint; this stage needs a {stage_from!r} one")
+        return
+    for key in ("stage", "mode", "history", "num_actions"):
+        if got[key] != expected[key]:
+            raise ValueError(f"{path}: checkpoint {key} is {got[key]!r}, this run has {expected[key]!r}")
+    for group, dim in expected["obs_dims"].items():
+        if got["obs_dims"].get(group) != dim:
+            raise ValueError(f"{path}: observation group {group!r} is {got['obs_dims'].get(group)} wide in the "
+                             f"checkpoint, {dim} in this run")  # fmt: skip
+
+
+def rng_state(env_rng: np.ndarray) -> dict:
+    """Torch, numpy and env RNG states, for an exact resume."""
+    state = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "env": env_rng}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def restore_rng(state: dict) -> np.ndarray:
+    """Restores torch/numpy RNG; returns the env RNG state to write back."""
+    torch.set_rng_state(state["torch"].cpu())  # a checkpoint loaded onto a GPU moves these too
+    np.random.set_state(state["numpy"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all([s.cpu() for s in state["cuda"]])
+    return state["env"]
+
+
+def latest(run_dir: str | Path) -> Path | None:
+    """The newest model_*.pt of a run folder."""
+    files = sorted(Path(run_dir).glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    return files[-1] if files else None

@@ -1,0 +1,121 @@
+"""Builds a stage's env and rsl-rl runner; saves layout-checked, atomic, resumable checkpoints."""
+
+import contextlib
+import io
+import json
+import statistics
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+import warp as wp
+from rsl_rl.runners import DistillationRunner, OnPolicyRunner
+
+from cola_warp.tasks.env import ColaEnv
+from cola_warp.train import checkpoints as ck
+from cola_warp.train.stages import TrainArgs, runner_config, task_config
+from cola_warp.train.vecenv import ColaVecEnv
+
+
+class _Checkpointing:
+    """Mixed into the rsl-rl runners: atomic saves carrying the layout and RNG, one-line progress."""
+
+    layout: dict
+    vec: ColaVecEnv
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        saved = self.alg.save()
+        saved["iter"] = self.current_learning_iteration
+        env_rng = self.vec.env.rng.numpy().copy()
+        saved["infos"] = {"layout": self.layout, "rng": ck.rng_state(env_rng), **(infos or {})}
+        ck.atomic_save(saved, path)
+
+    def load_resume(self, path: str) -> None:
+        ckpt = torch.load(path, map_location=self.device, weights_only=False)
+        ck.check_layout(ckpt, self.layout, path)
+        self.alg.load(ckpt, None, True)
+        self.current_learning_iteration = ckpt["iter"] + 1
+        env_rng = ck.restore_rng(ckpt["infos"]["rng"])
+        self.vec.env.rng.assign(wp.array(env_rng, dtype=wp.uint32, device=self.vec.env.device))
+
+    def _one_line_log(self, original, **kw) -> None:
+        lg = self.logger
+        it, total = kw["it"], kw["total_it"]
+        with contextlib.redirect_stdout(io.StringIO()):
+            original(**kw)
+        n = self.cfg["num_steps_per_env"] * self.env.num_envs
+        fps = n / (kw["collect_time"] + kw["learn_time"])
+        reward = statistics.mean(lg.rewbuffer) if len(lg.rewbuffer) else float("nan")
+        done = it + 1 - kw["start_it"]
+        eta = lg.tot_time / max(done, 1) * (total - it - 1)
+        log = {k.split("/")[-1]: float(v) for k, v in self.vec.last_log.items()}
+        track = "  ".join(f"{k}={log[k]:.3f}" for k in ("rew_track_lin_vel", "rew_obj_lin_vel", "metric_lin_vel_err",
+                          "metric_ang_vel_err", "metric_height_err") if k in log)  # fmt: skip
+        print(f"[{self.layout['stage']}] it {it + 1}/{total}  {fps:,.0f} steps/s  collect {kw['collect_time']:.2f}s  "
+              f"learn {kw['learn_time']:.2f}s  reward {reward:.3f}  {track}  eta {eta:.0f}s", flush=True)  # fmt: skip
+        if self.progress_file:
+            with open(self.progress_file, "a") as f:
+                f.write(json.dumps({"it": it + 1, "steps_per_s": fps, "reward": reward, "collect_s": kw["collect_time"],
+                                    "learn_s": kw["learn_time"], **log}) + "\n")  # fmt: skip
+
+
+class ColaPPORunner(_Checkpointing, OnPolicyRunner):
+    """rsl-rl's OnPolicyRunner with cola_warp checkpoints."""
+
+
+class ColaDistillationRunner(_Checkpointing, DistillationRunner):
+    """rsl-rl's DistillationRunner with cola_warp checkpoints."""
+
+
+def build(a: TrainArgs, run_dir: str | Path | None) -> tuple[_Checkpointing, ColaEnv]:
+    """The env, its VecEnv and the runner of a stage; the previous stage's checkpoint is checked and loaded."""
+    torch.manual_seed(a.seed)
+    np.random.seed(a.seed)
+    env = ColaEnv(task_config(a))
+    teacher_hist = None
+    if a.stage == "student":
+        base = torch.load(a.base, map_location="cpu", weights_only=False)
+        ck.check_layout(base, {}, a.base, stage_from="teacher")
+        teacher_hist = base["infos"]["layout"]["history"]
+    elif a.stage == "teacher":
+        ck.check_layout(torch.load(a.base, map_location="cpu", weights_only=False), {}, a.base, stage_from="wbc")
+    vec = ColaVecEnv(env, teacher_history=teacher_hist)
+    cfg = runner_config(a)
+    cls = ColaDistillationRunner if a.stage == "student" else ColaPPORunner
+    device = str(env.torch_device)
+    with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the full model summaries
+        runner = cls(vec, cfg, log_dir=str(run_dir) if run_dir else None, device=device)
+    runner.vec = vec
+    runner.progress_file = Path(run_dir) / "progress.jsonl" if run_dir else None
+    runner.layout = ck.layout(a.stage, a.mode, a.history_len, env.observation_dims, 29)
+    original = runner.logger.log
+    runner.logger.log = lambda **kw: runner._one_line_log(original, **kw)
+    if a.stage == "student":
+        runner.alg.load(base, {"teacher": True}, True)
+    elif a.stage == "teacher" and a.baseline == "vanilla_mlp":
+        runner.alg.actor.load_state_dict(ck_actor(a.base), strict=False)
+    if run_dir:
+        Path(run_dir).mkdir(parents=True, exist_ok=True)
+        (Path(run_dir) / "config.json").write_text(json.dumps({"args": asdict(a), "runner": cfg, "env": repr(env.cfg)},
+                                                              indent=1, default=str))  # fmt: skip
+    return runner, env
+
+
+def ck_actor(path: str) -> dict:
+    """A WBC checkpoint's actor weights (vanilla MLP baseline: start from them)."""
+    from cola_warp.train.models import load_actor_state
+
+    return load_actor_state(path)
+
+
+def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None) -> Path | None:
+    """Runs `a.max_iterations` iterations (after a resumed count); returns the final checkpoint path."""
+    runner, _ = build(a, run_dir)
+    if resume:
+        runner.load_resume(resume)
+    start = time.time()
+    runner.learn(a.max_iterations)
+    print(f"[{a.stage}] {a.max_iterations} iterations in {time.time() - start:.1f}s", flush=True)
+    return ck.latest(run_dir) if run_dir else None

@@ -1,0 +1,108 @@
+"""The three stages (and the baselines) as rsl-rl runner configurations over the right env."""
+
+from dataclasses import dataclass
+
+from cola_warp.tasks.config import TaskConfig, carry_config, wbc_config
+
+STAGES = ("wbc", "teacher", "student")
+BASELINES = ("none", "vanilla_mlp")
+HIDDEN = [512, 256, 128]
+
+
+@dataclass(frozen=True)
+class TrainArgs:
+    """What the command line asks for."""
+
+    stage: str = "wbc"
+    """"wbc", "teacher" or "student"."""
+    mode: str = "leader"
+    """"follower" or "leader" (carry stages)."""
+    object: str = "box"
+    """Carried object or "mixed"."""
+    terrain: str = "flat"
+    """"flat" or "slope"."""
+    num_envs: int = 4096
+    """Worlds on this device."""
+    device: str = "cuda"
+    """"cuda", "cuda:N" or "cpu"."""
+    max_iterations: int = 1500
+    """PPO / distillation iterations to run now (on top of a resumed count)."""
+    history: int | None = None
+    """Observation history (default 10; 25 for the student)."""
+    seed: int = 0
+    """Seed of the env RNG and torch."""
+    base: str | None = None
+    """Checkpoint of the previous stage (WBC for the teacher, teacher for the student)."""
+    baseline: str = "none"
+    """"vanilla_mlp": PPO end-to-end from the WBC weights instead of the residual teacher."""
+    save_interval: int = 50
+    """Iterations between checkpoints."""
+    steps_per_env: int = 24
+    """Rollout length per iteration."""
+    torch_compile: str | None = None
+    """rsl-rl's torch_compile_mode (e.g. "max-autotune-no-cudagraphs"), or None."""
+
+    def __post_init__(self) -> None:
+        if self.stage not in STAGES:
+            raise ValueError(f"unknown stage {self.stage!r}; choose one of {list(STAGES)}")
+        if self.baseline not in BASELINES:
+            raise ValueError(f"unknown baseline {self.baseline!r}; choose one of {list(BASELINES)}")
+        if self.stage != "wbc" and not self.base:
+            prev = "a WBC" if self.stage == "teacher" else "a teacher"
+            raise ValueError(f"stage {self.stage!r} needs --base: {prev} checkpoint")
+
+    @property
+    def history_len(self) -> int:
+        """The history actually used."""
+        return self.history or (25 if self.stage == "student" else 10)
+
+
+def task_config(a: TrainArgs) -> TaskConfig:
+    """The env of a stage: robot alone for WBC, the carry env otherwise."""
+    common = dict(num_envs=a.num_envs, device=a.device, history=a.history_len, seed=a.seed, mode=a.mode)
+    if a.stage == "wbc":
+        return wbc_config(**common)
+    return carry_config(a.object, a.terrain, **common)
+
+
+def _actor(hidden: list[int]) -> dict:
+    return {"class_name": "rsl_rl.models.MLPModel", "hidden_dims": hidden, "activation": "elu",
+            "obs_normalization": True,
+            "distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution", "init_std": 0.5}}  # fmt: skip
+
+
+def runner_config(a: TrainArgs) -> dict:
+    """The rsl-rl train_cfg dict of a stage."""
+    critic = {"class_name": "rsl_rl.models.MLPModel", "hidden_dims": HIDDEN, "activation": "elu",
+              "obs_normalization": True}  # fmt: skip
+    ppo = {"class_name": "rsl_rl.algorithms.PPO", "learning_rate": 1e-3, "num_learning_epochs": 5,
+           "num_mini_batches": 4, "clip_param": 0.2, "gamma": 0.99, "lam": 0.95, "value_loss_coef": 1.0,
+           "entropy_coef": 0.005, "max_grad_norm": 1.0, "use_clipped_value_loss": True, "schedule": "adaptive",
+           "desired_kl": 0.01}  # fmt: skip
+    cfg = {"num_steps_per_env": a.steps_per_env, "save_interval": a.save_interval, "run_name": a.stage,
+           "check_for_nan": True, "torch_compile_mode": a.torch_compile}  # fmt: skip
+    if a.stage == "wbc":
+        cfg.update(algorithm=ppo, actor=_actor(HIDDEN), critic=critic,
+                   obs_groups={"actor": ["policy"], "critic": ["policy", "critic"]})  # fmt: skip
+    elif a.stage == "teacher":
+        critic_groups = ["policy", "privileged", "critic"]
+        if a.baseline == "vanilla_mlp":
+            actor, actor_groups = _actor(HIDDEN), ["policy"]
+        else:
+            actor = _actor(HIDDEN) | {"class_name": "cola_warp.train.models.ResidualMLPModel",
+                                      "base_checkpoint": a.base, "base_hidden_dims": HIDDEN}  # fmt: skip
+            actor["distribution_cfg"] = actor["distribution_cfg"] | {"init_std": 0.3}
+            actor_groups = ["policy", "privileged"]
+        cfg.update(algorithm=ppo, actor=actor, critic=critic,
+                   obs_groups={"actor": actor_groups, "critic": critic_groups})  # fmt: skip
+    else:
+        student = _actor(HIDDEN) | {"distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution",
+                                                         "init_std": 0.1}}  # fmt: skip
+        teacher = _actor(HIDDEN) | {"class_name": "cola_warp.train.models.ResidualMLPModel",
+                                    "base_hidden_dims": HIDDEN}  # fmt: skip
+        cfg.update(algorithm={"class_name": "rsl_rl.algorithms.Distillation", "num_learning_epochs": 2,
+                              "learning_rate": 1e-3, "gradient_length": 15, "max_grad_norm": 1.0,
+                              "loss_type": "mse"},
+                   student=student, teacher=teacher,
+                   obs_groups={"student": ["policy"], "teacher": ["teacher_policy", "teacher_privileged"]})  # fmt: skip
+    return cfg

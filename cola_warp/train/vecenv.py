@@ -1,0 +1,50 @@
+"""The rsl-rl VecEnv over a ColaEnv: observations are the env's own device tensors (no copies)."""
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from cola_warp.kernels import observations as K_obs
+from cola_warp.tasks.env import NUM_JOINTS, ColaEnv
+
+
+class ColaVecEnv(VecEnv):
+    """Adapts `ColaEnv` to rsl-rl 5.5: TensorDict observations, `time_outs` and `log` extras."""
+
+    def __init__(self, env: ColaEnv, teacher_history: int | None = None):
+        """`teacher_history`: also expose the teacher's shorter-history views ("teacher_policy",
+        "teacher_privileged": the newest frames of the env's own buffers, no copies) for distillation."""
+        self.env = env
+        if teacher_history is not None:
+            if teacher_history > env.cfg.history:
+                raise ValueError(f"teacher history {teacher_history} exceeds the env's {env.cfg.history}")
+            skip = env.cfg.history - teacher_history
+            env.obs["teacher_policy"] = env.t_policy[:, skip * K_obs.POLICY_FRAME :]
+            env.obs["teacher_privileged"] = env.t_priv[:, skip * K_obs.PRIV_FRAME :]
+        self.num_envs = env.num_envs
+        self.num_actions = NUM_JOINTS
+        self.max_episode_length = env.max_episode_length
+        self.device = env.torch_device
+        self.cfg = env.cfg
+        self.last_log: dict[str, float] = {}
+
+    @property
+    def episode_length_buf(self) -> torch.Tensor:
+        """Steps into the current episode per world (the env's counter)."""
+        return self.env.t_step
+
+    @episode_length_buf.setter
+    def episode_length_buf(self, value: torch.Tensor) -> None:
+        self.env.t_step.copy_(value)  # in place: the captured graph reads this memory
+
+    def get_observations(self) -> TensorDict:
+        return self.env.obs
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        obs, reward, done, extras = self.env.step(actions)
+        log = {}
+        finished = extras["num_finished"]
+        if bool(finished > 0):
+            log = {f"/episode/{k}": v for k, v in extras["episode"].items()}
+            self.last_log = log
+        return obs, reward, done.clone(), {"time_outs": extras["time_outs"], "log": log}

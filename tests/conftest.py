@@ -1,0 +1,51 @@
+"""Shared fixtures: scenes and envs are built once per session (the first build compiles warp kernels)."""
+
+import pytest
+import torch
+
+from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.tasks.config import CommandConfig, ResetConfig, carry_config
+from cola_warp.tasks.env import ColaEnv
+
+OBJECT_NAMES = ("rod", "box", "stretcher", "desk")
+
+
+@pytest.fixture(scope="session")
+def scenes():
+    """One compiled scene per object (built lazily, cached)."""
+    cache = {}
+
+    def get(obj):
+        if obj not in cache:
+            cache[obj] = build_scene(SceneConfig(object=obj))
+        return cache[obj]
+
+    return get
+
+
+def hold_commands(height: float) -> CommandConfig:
+    """Zero velocities, the support height fixed at the given height."""
+    return CommandConfig(vx=(0.0, 0.0), vy=(0.0, 0.0), wz=(0.0, 0.0), height=(height, height), applied_noise=0.0)
+
+
+def make_env(obj="box", num_envs=2, scene=None, **overrides):
+    """A deterministic carry env (no joint noise, default object) holding still."""
+    if scene is None:
+        scene = build_scene(SceneConfig(object=obj))
+    overrides.setdefault("resets", ResetConfig(joint_noise=0.0, randomize_object=False))
+    overrides.setdefault("commands", hold_commands(float(scene.robot_end[2])))
+    return ColaEnv(carry_config(obj, num_envs=num_envs, **overrides), scene=scene)
+
+
+@pytest.fixture(scope="session")
+def box_env(scenes):
+    """A 2-world box env for behaviour tests (callers reset it first)."""
+    return make_env("box", scene=scenes("box"))
+
+
+@pytest.fixture
+def zeros():
+    def z(n):
+        return torch.zeros(n, 29)
+
+    return z

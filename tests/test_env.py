@@ -1,0 +1,173 @@
+"""Env behaviour: shapes, modes, determinism, NaN isolation, config errors, time-outs, the hold test."""
+
+import dataclasses
+
+import pytest
+import torch
+from conftest import OBJECT_NAMES, make_env
+
+from cola_warp.kernels import observations as K_obs
+from cola_warp.tasks.config import CommandConfig, TaskConfig, TerminationConfig, carry_config
+
+N = 2
+
+
+@pytest.fixture(scope="module")
+def leader(scenes):
+    return make_env("box", scene=scenes("box"), mode="leader", seed=3)
+
+
+def _zero():
+    return torch.zeros(N, 29)
+
+
+def test_observation_shapes(leader):
+    obs = leader.reset()
+    L = leader.cfg.history
+    assert obs["policy"].shape == (N, L * K_obs.POLICY_FRAME + K_obs.COMMAND_DIM)
+    assert obs["privileged"].shape == (N, L * K_obs.PRIV_FRAME + K_obs.PRIV_TAIL)
+    assert obs["critic"].shape == (N, K_obs.CRITIC_DIM)
+    obs, rew, done, extras = leader.step(_zero())
+    assert rew.shape == (N,) and done.shape == (N,)
+    assert extras["time_outs"].shape == (N,)
+    for v in obs.values():
+        assert torch.isfinite(v).all()
+    assert leader.observation_dims["policy"] == obs["policy"].shape[1]
+    with pytest.raises(ValueError, match="actions must have shape"):
+        leader.step(torch.zeros(N, 3))
+
+
+def test_leader_and_follower_command(leader, scenes):
+    leader.reset()
+    obs, *_ = leader.step(_zero())
+    tail = obs["policy"][:, -K_obs.COMMAND_DIM :]
+    torch.testing.assert_close(tail[:, :4], leader.t_goal)
+    cmd = CommandConfig(vx=(0.2, 0.5), vy=(0.1, 0.2), wz=(0.1, 0.3), height=(0.6, 0.6), standing_fraction=0.0)
+    follower = make_env("box", scene=scenes("box"), mode="follower", commands=cmd)
+    obs, *_ = follower.step(_zero())
+    tail = obs["policy"][:, -K_obs.COMMAND_DIM :]
+    assert torch.all(tail[:, :4] == 0)
+    assert torch.all(follower.t_goal[:, 0] > 0)  # the goal exists, it is only hidden
+
+
+def _rollout(env, steps, plant=None):
+    env.reset()
+    out = []
+    g = torch.Generator().manual_seed(0)
+    for k in range(steps):
+        a = 0.3 * torch.randn(N, 29, generator=g)
+        if plant is not None and k == plant:
+            env.world.qpos[1, 10] = float("nan")
+        obs, rew, done, extras = env.step(a)
+        out.append((obs["policy"].clone(), obs["privileged"].clone(), rew.clone(), done.clone()))
+    return out
+
+
+def test_same_seed_same_rollout(scenes):
+    a = make_env("box", scene=scenes("box"), seed=11)
+    b = make_env("box", scene=scenes("box"), seed=11)
+    ra, rb = _rollout(a, 6), _rollout(b, 6)
+    for xa, xb in zip(ra, rb, strict=True):
+        for ta, tb in zip(xa, xb, strict=True):
+            assert torch.equal(ta, tb)
+
+
+def test_nan_world_is_reset_and_isolated(scenes):
+    ref = make_env("box", scene=scenes("box"), seed=5)
+    bad = make_env("box", scene=scenes("box"), seed=5)
+    r_ref = _rollout(ref, 3)
+    before = bad.t_failures.clone()
+    assert before.sum() == 0
+    bad.reset()
+    g = torch.Generator().manual_seed(0)
+    for k in range(3):
+        a = 0.3 * torch.randn(N, 29, generator=g)
+        if k == 2:
+            bad.world.qpos[1, 10] = float("nan")
+        obs, rew, done, extras = bad.step(a)
+        if k < 2:
+            continue
+        assert done.tolist() == [0, 1]
+        assert extras["episode"]["term_diverged"].item() == 1
+        assert bad.t_failures[1, 2].item() == 1
+        assert not extras["time_outs"].any()
+        assert torch.isfinite(bad.world.qpos).all()
+        assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
+        # world 0 is bit-identical to the reference run without the NaN
+        pol, priv, rew_ref, _ = r_ref[k]
+        assert torch.equal(obs["policy"][0], pol[0])
+        assert torch.equal(obs["privileged"][0], priv[0])
+        assert torch.equal(rew[0], rew_ref[0])
+
+
+def test_bad_configs():
+    with pytest.raises(ValueError, match=r"commands.vx: range \(1, -1\) is empty"):
+        CommandConfig(vx=(1, -1))
+    with pytest.raises(ValueError, match="commands.height"):
+        CommandConfig(height=(0.9, 0.5))
+    with pytest.raises(ValueError, match="history must be at least 1"):
+        carry_config("box", history=0)
+    with pytest.raises(ValueError, match="unknown object 'piano'"):
+        carry_config("piano")
+    with pytest.raises(ValueError, match="mode must be 'follower' or 'leader', got 'boss'"):
+        TaskConfig(mode="boss")
+    with pytest.raises(ValueError, match="num_envs must be at least 1"):
+        TaskConfig(num_envs=0)
+    with pytest.raises(ValueError, match="episode_seconds must be positive"):
+        TerminationConfig(episode_seconds=0)
+    with pytest.raises(ValueError, match="unknown terrain"):
+        carry_config("box", terrain="lava")
+
+
+def test_time_outs_apart_from_failures(scenes):
+    env = make_env("box", scene=scenes("box"), terminations=TerminationConfig(episode_seconds=0.1))
+    assert env.max_episode_length == 5
+    env.reset()
+    for k in range(env.max_episode_length):
+        obs, rew, done, extras = env.step(_zero())
+        if k < env.max_episode_length - 1:
+            assert not done.any()
+    assert done.tolist() == [1, 1]
+    assert extras["time_outs"].tolist() == [True, True]
+    assert env.t_terminated.sum() == 0
+    for name in ("fell", "object_lost", "diverged"):
+        assert extras["episode"][f"term_{name}"].item() == 0
+    assert extras["num_finished"].item() == N
+    assert torch.isfinite(extras["episode"]["metric_height_err"])
+    # a new episode starts: the step counters restart
+    obs, rew, done, extras = env.step(_zero())
+    assert not done.any() and not extras["time_outs"].any()
+
+
+HOLD_REASON = (
+    "G1 cannot stand on its PD gains with zero actions (it tips forward about the ankles within ~1.7 s, "
+    "also in native MuJoCo without an object); with the default support gains the robot falls and the "
+    "object ends drop more than 5 cm. See the report of the test session."
+)
+
+
+@pytest.mark.parametrize("obj", OBJECT_NAMES)
+@pytest.mark.xfail(reason=HOLD_REASON, strict=False)
+def test_hold_two_seconds(obj, scenes):
+    """Zero actions, support holding its height: pelvis above 0.6 m and both ends within 5 cm for 2 s."""
+    env = make_env(obj, scene=scenes(obj))
+    h = float(env.scene.robot_end[2])
+    env.reset()
+    assert torch.allclose(env.t_applied[:, 3], torch.full((N,), h))
+    assert torch.all(env.t_applied[:, :3] == 0)
+    obs, *_ = env.step(_zero())
+    start = env.t_obj_pose[:, :2, 2].clone()
+    assert torch.allclose(start, torch.full_like(start, h), atol=0.02)
+    for _ in range(int(round(2.0 / env.dt))):
+        obs, rew, done, extras = env.step(_zero())
+        assert not done.any()
+        assert env.world.qpos[:, 2].min() > 0.6
+        dev = (env.t_obj_pose[:, :2, 2] - start).abs().max().item()
+        assert dev < 0.05, f"{obj}: object end moved {dev:.3f} m"
+
+
+def test_replace_keeps_validation():
+    cfg = carry_config("rod")
+    assert dataclasses.replace(cfg, num_envs=3).num_envs == 3
+    with pytest.raises(ValueError):
+        dataclasses.replace(cfg, history=0)

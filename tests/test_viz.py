@@ -1,0 +1,142 @@
+"""`python -m cola_warp.viz`: a saved rollout reads back with the expected entities and frames, the web
+viewer answers on its printed URL, bad checkpoints give a one-line error (CPU, small)."""
+
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from rerun.chunk import RrdReader
+
+from cola_warp.viz import main, save_rollout_rrd
+from cola_warp.viz.geometry import mat_to_quat_xyzw
+
+SECONDS, DT = 0.2, 0.02
+FRAMES = round(SECONDS / DT) + 1  # the frame after the reset, then one per policy step
+
+
+def entity_rows(path: Path) -> dict[str, int]:
+    """Temporal rows logged per entity of an .rrd file (summed over chunks); static entities count -1."""
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(path).store().stream().to_chunks():
+        if chunk.is_static:
+            rows.setdefault(chunk.entity_path, -1)
+        else:
+            rows[chunk.entity_path] = max(rows.get(chunk.entity_path, 0), 0) + chunk.num_rows
+    return rows
+
+
+@pytest.fixture(scope="module")
+def saved_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, int]:
+    path = tmp_path_factory.mktemp("viz") / "run.rrd"
+    code = main(["--save", str(path), "--seconds", str(SECONDS), "--num-worlds", "1"])
+    assert code == 0 and path.is_file()
+    return entity_rows(path)
+
+
+def test_saved_run_has_scene_entities(saved_run: dict[str, int]) -> None:
+    for entity in ("/world_0/robot/capsules", "/world_0/robot/spheres", "/world_0/object/boxes",
+                   "/world_0/support/spheres", "/world_0/arrows/goal_velocity", "/world_0/arrows/object_velocity",
+                   "/world_0/arrows/support_force", "/world_0/metrics/lin_vel_err", "/world_0/metrics/ang_vel_err",
+                   "/world_0/metrics/height_err", "/world_0/metrics/interaction_force",
+                   "/world_0/rewards/obj_lin_vel", "/world_0/rewards/end_height"):  # fmt: skip
+        assert saved_run.get(entity) == FRAMES, (entity, saved_run.get(entity))
+    assert saved_run["/world_0/terrain/floor"] == -1  # static
+    assert not any(e.startswith("/world_1") for e in saved_run)
+
+
+def test_save_rollout_rrd_for_training(tmp_path: Path) -> None:
+    from cola_warp.tasks import carry_config
+
+    cfg = carry_config("rod", terrain="slope", num_envs=2, device="cpu")
+    path = save_rollout_rrd(cfg, lambda obs: torch.zeros(2, 29), tmp_path / "it_100.rrd", seconds=0.1, world_ids=[1])
+    rows = entity_rows(path)
+    assert rows["/world_1/robot/capsules"] == round(0.1 / DT) + 1
+    assert rows["/world_1/terrain/slope"] == -1
+    assert not any(e.startswith("/world_0/") for e in rows)
+
+
+def test_mat_to_quat_round_trip() -> None:
+    import mujoco
+
+    q = np.random.default_rng(0).normal(size=(64, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    mats = np.zeros((64, 9))
+    for i in range(64):
+        mujoco.mju_quat2Mat(mats[i], q[i])
+    out = mat_to_quat_xyzw(mats.reshape(64, 3, 3))
+    ref = np.concatenate([q[:, 1:], q[:, :1]], axis=1)
+    assert np.allclose(np.abs((out * ref).sum(1)), 1.0, atol=1e-9)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_web_viewer_answers_on_printed_url() -> None:
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    cmd = [sys.executable, "-m", "cola_warp.viz", "--seconds", "0.1", "--num-worlds", "1", "--serve-seconds", "60",
+           "--web-port", str(_free_port()), "--grpc-port", str(_free_port())]  # fmt: skip
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        url = None
+        deadline = time.monotonic() + 120
+        while url is None and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line and proc.poll() is not None:
+                break
+            m = re.search(r"web viewer: (http://localhost:\d+/\S*)", line)
+            url = m.group(1) if m else None
+        assert url is not None, "no web viewer URL printed"
+        body = b""
+        while time.monotonic() < deadline:
+            try:
+                with urllib.request.urlopen(url, timeout=5) as resp:
+                    assert resp.status == 200
+                    body = resp.read()
+                break
+            except OSError:
+                time.sleep(0.5)
+        assert b"<html" in body.lower()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+@pytest.mark.parametrize("content", [None, b"not a checkpoint", "empty_dict"])
+def test_bad_checkpoint_is_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture, content) -> None:
+    path = tmp_path / "policy.pt"
+    if content == "empty_dict":
+        torch.save({"model_state_dict": {"actor.0.weight": torch.zeros(29, 7)}}, path)  # wrong input width
+    elif content is not None:
+        path.write_bytes(content)
+    code = main(["--checkpoint", str(path), "--seconds", "0.1", "--num-worlds", "1", "--save", str(tmp_path / "x.rrd")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert err.startswith("error: ") and "\n" not in err, err
+    assert "Traceback" not in err
+
+
+def test_pt_checkpoint_runs(tmp_path: Path) -> None:
+    from cola_warp.tasks import ColaEnv, carry_config
+
+    env = ColaEnv(carry_config("box", num_envs=1, device="cpu"))
+    width = env.obs["policy"].shape[1] + env.obs["privileged"].shape[1]
+    state = {"actor.0.weight": torch.zeros(32, width), "actor.0.bias": torch.zeros(32),
+             "actor.2.weight": torch.zeros(29, 32), "actor.2.bias": torch.zeros(29)}  # fmt: skip
+    path = tmp_path / "model_10.pt"
+    torch.save({"model_state_dict": state, "iter": 10}, path)
+    code = main(
+        ["--checkpoint", str(path), "--seconds", "0.04", "--num-worlds", "1", "--save", str(tmp_path / "r.rrd")]
+    )
+    assert code == 0
+    assert entity_rows(tmp_path / "r.rrd")["/world_0/robot/capsules"] == 3

@@ -1,0 +1,112 @@
+"""World: zero-copy views, captured vs uncaptured steps, masked resets, input errors."""
+
+from unittest import mock
+
+import mujoco
+import pytest
+import torch
+import warp as wp
+
+from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.world import World, WorldConfig, check_device
+
+
+@pytest.fixture(scope="module")
+def scene(scenes):
+    return scenes("box")
+
+
+@pytest.fixture(scope="module")
+def worlds(scene):
+    return {cap: World(scene, WorldConfig(num_worlds=2, capture=cap, decimation=2)) for cap in (True, False)}
+
+
+def test_torch_view_shares_memory(worlds):
+    w = worlds[False]
+    w.reset()
+    assert w.qpos.data_ptr() == w.data.qpos.ptr
+    assert w.ctrl.data_ptr() == w.data.ctrl.ptr
+    w.qpos[1, 0] = 0.25
+    assert w.data.qpos.numpy()[1, 0] == pytest.approx(0.25)
+    w.qvel[1, 0] = 1.0
+    w.step()
+    # the physics step read the planted state: world 1 moved from 0.25 with +1 m/s, world 0 did not
+    x = w.data.qpos.numpy()[:, 0]
+    assert x[1] > 0.25 and abs(x[0]) < 0.01
+    w.reset()
+    assert w.qpos[1, 0].item() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_captured_matches_uncaptured(worlds):
+    out = {}
+    for cap, w in worlds.items():
+        w.reset()
+        w.ctrl[:, 3] += 0.2
+        for _ in range(5):
+            w.step()
+        out[cap] = w.qpos.clone()
+    assert torch.isfinite(out[True]).all()
+    torch.testing.assert_close(out[True], out[False], rtol=1e-5, atol=1e-5)
+
+
+def test_masked_reset(worlds):
+    w = worlds[True]
+    w.reset()
+    for _ in range(3):
+        w.step()
+    before = w.qpos.clone()
+    w.reset(torch.tensor([0, 1]))
+    key = torch.as_tensor(w.mjm.key_qpos[0], dtype=before.dtype)
+    torch.testing.assert_close(w.qpos[0], before[0], rtol=0, atol=0)
+    torch.testing.assert_close(w.qpos[1], key, rtol=0, atol=1e-6)
+    assert torch.all(w.qvel[1] == 0)
+    with pytest.raises(ValueError, match="reset mask must have shape"):
+        w.reset(torch.ones(3))
+
+
+def test_health_flags_nan(worlds):
+    w = worlds[False]
+    w.reset()
+    w.qpos[0, 10] = float("nan")
+    w.step()
+    assert w.bad_worlds.tolist() == [1, 0]
+    w.reset()
+    w.step()
+    assert w.bad_worlds.tolist() == [0, 0]
+
+
+def test_bad_inputs(scene):
+    with pytest.raises(ValueError, match="unknown device 'tpu'"):
+        check_device("tpu")
+    with pytest.raises(ValueError, match="unknown device"):
+        World(scene, WorldConfig(num_worlds=1, device="tpu"))
+    with pytest.raises(ValueError, match="num_worlds must be at least 1"):
+        World(scene, WorldConfig(num_worlds=0))
+    with pytest.raises(ValueError, match="decimation must be at least 1"):
+        World(scene, WorldConfig(num_worlds=1, decimation=0))
+    with mock.patch.object(wp, "is_cuda_available", return_value=False):
+        with pytest.raises(RuntimeError, match="pass --device cpu"):
+            check_device("cuda")
+        with pytest.raises(RuntimeError, match="pass --device cpu"):
+            World(scene, WorldConfig(num_worlds=1, device="cuda:0"))
+    with pytest.raises(ValueError, match="unknown object"):
+        build_scene(SceneConfig(object="sofa"))
+    with pytest.raises(ValueError, match="unknown terrain"):
+        build_scene(SceneConfig(terrain="stairs"))
+
+
+def test_scene_compile_error_carries_mujoco_message(monkeypatch):
+    from cola_warp.assets import scene as scene_mod
+
+    real = scene_mod._robot_spec
+
+    def broken(cfg):
+        spec = real(cfg)
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY, name1="pelvis",
+                          name2="no_such_body")  # fmt: skip
+        return spec
+
+    monkeypatch.setattr(scene_mod, "_robot_spec", broken)
+    with pytest.raises(ValueError, match="scene failed to compile: ") as err:
+        build_scene(SceneConfig(object=None))
+    assert "no_such_body" in str(err.value)
