@@ -74,8 +74,8 @@ def randomize_object(
         return
     state = rng[w]
     o = object_of_world[w]
-    sm = 1.0
-    sl = 1.0
+    sm = float(1.0)
+    sl = float(1.0)
     if randomize != 0:
         sm = uniform(state, ranges[o, 0], ranges[o, 1])
         sl = uniform(state, ranges[o, 2], ranges[o, 3])

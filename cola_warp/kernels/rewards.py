@@ -54,17 +54,17 @@ def compute_rewards(
     val[0] = wp.exp(-((v_head[0] - goal[w, 0]) ** 2.0 + (v_head[1] - goal[w, 1]) ** 2.0) / 0.25)
     val[1] = wp.exp(-((yaw_rate - goal[w, 2]) ** 2.0) / 0.25)
     val[2] = wp.exp(-((qpos[w, 2] - goal[w, 3]) ** 2.0) / 0.01)
-    ee = 0.0
+    ee = float(0.0)
     for h in range(2):
         target = palm_default[h] + wp.transform_get_translation(ee_goal[w, h])
         d = palm_rel[w, h] - target
         ee += wp.exp(-wp.dot(d, d) / 0.01)
     val[3] = ee
 
-    rate = 0.0
-    acc = 0.0
-    tau = 0.0
-    lim = 0.0
+    rate = float(0.0)
+    acc = float(0.0)
+    tau = float(0.0)
+    lim = float(0.0)
     for j in range(last_action.shape[1]):
         da = last_action[w, j] - prev_action[w, j]
         rate += da * da
@@ -78,8 +78,8 @@ def compute_rewards(
     val[7] = lim
     val[8] = base[w, 6] * base[w, 6] + base[w, 7] * base[w, 7]
 
-    slip = 0.0
-    air = 0.0
+    slip = float(0.0)
+    air = float(0.0)
     moving = wp.abs(goal[w, 0]) + wp.abs(goal[w, 1]) + wp.abs(goal[w, 2]) > 0.1
     if has_object != 0:
         moving = wp.abs(applied[w, 0]) + wp.abs(applied[w, 1]) + wp.abs(applied[w, 2]) > 0.1
@@ -113,7 +113,7 @@ def compute_rewards(
         val[15] = wp.abs(human_end[2] - robot_end[2])
         val[16] = wp.length(wp.vec2(base[w, 11], base[w, 12]))
 
-    total = 0.0
+    total = float(0.0)
     for k in range(17):
         r = val[k] * weights[k] * dt
         if not wp.isfinite(r):

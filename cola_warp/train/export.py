@@ -1,0 +1,61 @@
+"""Export a checkpoint's policy to TorchScript and ONNX, with the metadata a deployment needs."""
+
+import json
+from dataclasses import fields
+from pathlib import Path
+
+import onnx
+import torch
+
+from cola_warp.train.runner import build
+from cola_warp.train.stages import TrainArgs
+
+
+def _args_of(checkpoint: Path) -> TrainArgs:
+    cfg = checkpoint.parent / "config.json"
+    if not cfg.exists():
+        raise FileNotFoundError(f"{cfg} not found: export needs the run folder the checkpoint was written in")
+    saved = json.loads(cfg.read_text())["args"]
+    known = {f.name for f in fields(TrainArgs)}
+    return TrainArgs(**{k: v for k, v in saved.items() if k in known} | {"num_envs": 1, "device": "cpu"})
+
+
+def metadata(env, args: TrainArgs, obs_groups: list[str]) -> dict:
+    """Joint names, default pose, gains, action scale, observation layout, history, mode."""
+    m = env.scene.model
+    return {
+        "stage": args.stage, "mode": args.mode, "history": args.history_len, "object": args.object,
+        "joint_names": env.joint_names, "default_pose": env.default_pose.tolist(),
+        "kp": m.actuator_gainprm[:, 0].tolist(), "kd": (-m.actuator_biasprm[:, 2]).tolist(),
+        "action_scale": env.action_scale.tolist(), "policy_dt": env.dt,
+        "obs_groups": obs_groups, "obs_dims": {g: env.observation_dims[g] for g in obs_groups if g in env.obs.keys()},
+    }  # fmt: skip
+
+
+def export_checkpoint(checkpoint: str | Path, out: str | Path | None = None) -> list[Path]:
+    """Writes policy.pt (TorchScript), policy.onnx and policy.json next to the checkpoint (or into `out`)."""
+    checkpoint = Path(checkpoint)
+    if not checkpoint.exists():
+        raise FileNotFoundError(f"checkpoint {checkpoint} not found")
+    args = _args_of(checkpoint)
+    runner, env = build(args, None)
+    runner.load(str(checkpoint), {"actor": True, "student": True, "teacher": True}, strict=True, map_location="cpu")
+    policy = runner.alg.get_policy()
+    group_key = "student" if args.stage == "student" else "actor"
+    groups = runner.cfg["obs_groups"][group_key]
+    meta = metadata(env, args, groups)
+    out = Path(out) if out else checkpoint.parent
+    out.mkdir(parents=True, exist_ok=True)
+    jit = torch.jit.script(policy.as_jit().to("cpu").eval())
+    jit_path, onnx_path, meta_path = out / "policy.pt", out / "policy.onnx", out / "policy.json"
+    jit.save(str(jit_path), _extra_files={"metadata.json": json.dumps(meta)})
+    onnx_model = policy.as_onnx(verbose=False).to("cpu").eval()
+    torch.onnx.export(onnx_model, onnx_model.get_dummy_inputs(), str(onnx_path), input_names=["obs"],
+                      output_names=["actions"], opset_version=18, dynamo=False,
+                      dynamic_axes={"obs": {0: "batch"}, "actions": {0: "batch"}})  # fmt: skip
+    model = onnx.load(str(onnx_path))
+    for key, value in meta.items():
+        model.metadata_props.add(key=key, value=json.dumps(value))
+    onnx.save(model, str(onnx_path))
+    meta_path.write_text(json.dumps(meta, indent=1))
+    return [jit_path, onnx_path, meta_path]

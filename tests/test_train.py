@@ -1,0 +1,72 @@
+"""CPU smoke tests of the three stages: 2 iterations on 4 envs each, chained; resume; export; mismatches."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from cola_warp.train.__main__ import main
+from cola_warp.train.checkpoints import latest
+
+COMMON = ["--num-envs", "4", "--device", "cpu", "--max-iterations", "2", "--save-interval", "1"]
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory) -> dict[str, Path]:
+    root = tmp_path_factory.mktemp("runs")
+    runs = {s: root / s for s in ("wbc", "teacher", "student")}
+    assert main(["wbc", *COMMON, "--run-dir", str(runs["wbc"])]) == 0
+    assert main(["teacher", *COMMON, "--run-dir", str(runs["teacher"]), "--base", str(latest(runs["wbc"]))]) == 0
+    assert main(["student", *COMMON, "--run-dir", str(runs["student"]), "--base", str(latest(runs["teacher"]))]) == 0
+    return runs
+
+
+def test_each_stage_writes_checkpoints_and_logs(chain):
+    for stage, run in chain.items():
+        ckpt = torch.load(latest(run), weights_only=False)
+        assert ckpt["infos"]["layout"]["stage"] == stage
+        assert ckpt["iter"] == 1
+        assert (run / "config.json").exists()
+        rows = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
+        assert [r["it"] for r in rows] == [1, 2]
+
+
+def test_resume_continues_iterations(chain, tmp_path):
+    run = chain["wbc"]
+    assert main(["wbc", *COMMON, "--run-dir", str(run), "--resume", str(run / "model_0.pt")]) == 0
+    assert torch.load(latest(run), weights_only=False)["iter"] == 2  # 0 + 2 more iterations, numbered 1 and 2
+
+
+def test_teacher_checkpoint_is_refused_as_wbc_base(chain, tmp_path, capsys):
+    base = latest(chain["teacher"])
+    assert main(["teacher", *COMMON, "--run-dir", str(tmp_path), "--base", str(base)]) == 2
+    assert "needs a 'wbc' one" in capsys.readouterr().err
+
+
+def test_resume_with_other_history_names_the_mismatch(chain, tmp_path, capsys):
+    args = ["wbc", *COMMON, "--history", "5", "--run-dir", str(tmp_path), "--resume", str(latest(chain["wbc"]))]
+    assert main(args) == 2
+    assert "history" in capsys.readouterr().err
+
+
+def test_export_includes_the_residual_base(chain, tmp_path):
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    ckpt = latest(chain["teacher"])
+    assert main(["export", str(ckpt), "--out", str(tmp_path)]) == 0
+    meta = json.loads((tmp_path / "policy.json").read_text())
+    assert len(meta["joint_names"]) == 29 and meta["history"] == 10
+    args = TrainArgs(stage="teacher", num_envs=1, device="cpu", base=str(latest(chain["wbc"])))
+    runner, env = build(args, None)
+    runner.load(str(ckpt), {"actor": True}, strict=True, map_location="cpu")
+    policy = runner.alg.get_policy().eval()
+    obs = env.obs
+    with torch.no_grad():
+        expected = policy(obs)
+        x = torch.cat([obs[g] for g in runner.cfg["obs_groups"]["actor"]], dim=-1)
+        jit = torch.jit.load(str(tmp_path / "policy.pt"))
+        torch.testing.assert_close(jit(x), expected)
+        base_only = policy.base(obs)
+    assert not torch.allclose(base_only, torch.zeros_like(base_only))
