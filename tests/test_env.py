@@ -139,17 +139,12 @@ def test_time_outs_apart_from_failures(scenes):
     assert not done.any() and not extras["time_outs"].any()
 
 
-HOLD_REASON = (
-    "G1 cannot stand on its PD gains with zero actions (it tips forward about the ankles within ~1.7 s, "
-    "also in native MuJoCo without an object); with the default support gains the robot falls and the "
-    "object ends drop more than 5 cm. See the report of the test session."
-)
-
-
 @pytest.mark.parametrize("obj", OBJECT_NAMES)
-@pytest.mark.xfail(reason=HOLD_REASON, strict=False)
 def test_hold_two_seconds(obj, scenes):
-    """Zero actions, support holding its height: pelvis above 0.6 m and both ends within 5 cm for 2 s."""
+    """Zero actions, support holding its height: pelvis above 0.6 m and both ends within 5 cm for 2 s.
+
+    The G1 cannot balance on its PD gains alone (ankle stiffness < m g h); the human steadies it
+    through the welded object, as in the real task."""
     env = make_env(obj, scene=scenes(obj))
     h = float(env.scene.robot_end[2])
     env.reset()

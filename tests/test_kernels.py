@@ -98,6 +98,7 @@ def test_support_wrench():
     xfrc = wp.zeros((n, 2), dtype=wp.spatial_vector, device=DEV)
     wp.launch(K_sup.support_wrench, n, inputs=[
         arr(qpos), arr(qvel), 0, 0, 1, dt, g, arr(gains), wp.vec3(*caps), 0.2, arr(comp),
+        wp.zeros((n, 2), dtype=wp.vec3, device=DEV), 0, arr(np.zeros(n)), 0.5,  # no object moment
         wp.array(tv, dtype=wp.vec2, device=DEV), arr(th), arr(twz), w["integ"], w["prev"], w["acc"], yaw_w, effort,
         xfrc], device=DEV)  # fmt: skip
     f, fz, tz, txy, integ_new, a, yaw_new = _support_ref(qpos, qvel, gains, caps, 0.2, comp, tv, th, twz, integ, prev,
@@ -131,11 +132,31 @@ def test_support_level_hold_restores_tilt():
     v2 = lambda: wp.zeros(n, dtype=wp.vec2, device=DEV)  # noqa: E731
     wp.launch(K_sup.support_wrench, n, inputs=[
         arr(qpos), arr(np.zeros((n, 6))), 0, 0, 0, 0.005, 9.81, arr(gains), wp.vec3(100.0, 300.0, 30.0), 0.2,
-        arr(np.zeros(n)), v2(), arr(np.full(n, 0.6)), arr(np.zeros(n)), v2(), v2(), v2(),
+        arr(np.zeros(n)), wp.zeros((n, 1), dtype=wp.vec3, device=DEV), 0, arr(np.zeros(n)), 0.5,
+        v2(), arr(np.full(n, 0.6)), arr(np.zeros(n)), v2(), v2(), v2(),
         wp.zeros(n, dtype=float, device=DEV), wp.zeros(n, dtype=float, device=DEV), xfrc], device=DEV)  # fmt: skip
     out = xfrc.numpy()[:, 0]
     assert out[0, 3] == pytest.approx(-3000 * np.sin(angle), rel=1e-3)
     np.testing.assert_allclose(out[1, 3:6], 0.0, atol=1e-6)
+
+
+def test_support_carries_its_share_of_the_object_moment():
+    """Level support at rest, object COM 1 m behind it: the feed-forward torque is share * m * g * 1 m about +y."""
+    n, share, mass, g = 1, 0.5, 2.0, 9.81
+    qpos = np.zeros((n, 7), np.float32)
+    qpos[:, 2], qpos[:, 3] = 0.6, 1.0
+    xipos = wp.array(np.array([[[0.0, 0.0, 0.6], [-1.0, 0.0, 0.6]]], np.float32), dtype=wp.vec3, device=DEV)
+    gains = np.tile(np.float32([30, 60, 0.1, 800, 35, 40, 4, 3000, 150]), (n, 1))
+    xfrc = wp.zeros((n, 1), dtype=wp.spatial_vector, device=DEV)
+    v2 = lambda: wp.zeros(n, dtype=wp.vec2, device=DEV)  # noqa: E731
+    wp.launch(K_sup.support_wrench, n, inputs=[
+        arr(qpos), arr(np.zeros((n, 6))), 0, 0, 0, 0.005, g, arr(gains), wp.vec3(100.0, 300.0, 30.0), 0.2,
+        arr(np.full(n, 10.0)), xipos, 1, arr(np.full(n, mass)), share,
+        v2(), arr(np.full(n, 0.6)), arr(np.zeros(n)), v2(), v2(), v2(),
+        wp.zeros(n, dtype=float, device=DEV), wp.zeros(n, dtype=float, device=DEV), xfrc], device=DEV)  # fmt: skip
+    out = xfrc.numpy()[0, 0]
+    np.testing.assert_allclose(out[3:6], [0.0, share * mass * g * 1.0, 0.0], atol=1e-4)
+    assert out[2] == pytest.approx(10.0 * g, rel=1e-5)
 
 
 # -- commands ----------------------------------------------------------------------------------------------

@@ -70,3 +70,13 @@ def test_export_includes_the_residual_base(chain, tmp_path):
         torch.testing.assert_close(jit(x), expected)
         base_only = policy.base(obs)
     assert not torch.allclose(base_only, torch.zeros_like(base_only))
+
+
+def test_training_logs_rollouts_to_rrd(tmp_path):
+    from rerun.chunk import RrdReader  # noqa: F401 - the viz tests read them back; here: files exist and are non-empty
+
+    args = ["wbc", *COMMON, "--run-dir", str(tmp_path), "--rrd-every", "1", "--rrd-seconds", "0.1"]
+    assert main(args) == 0
+    files = sorted(p.name for p in tmp_path.glob("rollout_*.rrd"))
+    assert files == ["rollout_1.rrd", "rollout_2.rrd"]
+    assert all((tmp_path / f).stat().st_size > 0 for f in files)

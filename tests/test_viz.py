@@ -116,7 +116,7 @@ def test_web_viewer_answers_on_printed_url() -> None:
 def test_bad_checkpoint_is_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture, content) -> None:
     path = tmp_path / "policy.pt"
     if content == "empty_dict":
-        torch.save({"model_state_dict": {"actor.0.weight": torch.zeros(29, 7)}}, path)  # wrong input width
+        torch.save({"model_state_dict": {"actor.0.weight": torch.zeros(29, 7)}}, path)  # not a cola_warp checkpoint
     elif content is not None:
         path.write_bytes(content)
     code = main(["--checkpoint", str(path), "--seconds", "0.1", "--num-worlds", "1", "--save", str(tmp_path / "x.rrd")])
@@ -126,15 +126,14 @@ def test_bad_checkpoint_is_one_line_error(tmp_path: Path, capsys: pytest.Capture
     assert "Traceback" not in err
 
 
-def test_pt_checkpoint_runs(tmp_path: Path) -> None:
-    from cola_warp.tasks import ColaEnv, carry_config
+def test_training_checkpoint_runs(tmp_path: Path) -> None:
+    """A cola_warp WBC checkpoint (untrained, saved by the runner) drives the robot-alone env."""
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
 
-    env = ColaEnv(carry_config("box", num_envs=1, device="cpu"))
-    width = env.obs["policy"].shape[1] + env.obs["privileged"].shape[1]
-    state = {"actor.0.weight": torch.zeros(32, width), "actor.0.bias": torch.zeros(32),
-             "actor.2.weight": torch.zeros(29, 32), "actor.2.bias": torch.zeros(29)}  # fmt: skip
-    path = tmp_path / "model_10.pt"
-    torch.save({"model_state_dict": state, "iter": 10}, path)
+    runner, _ = build(TrainArgs(stage="wbc", num_envs=1, device="cpu", history=4), None)
+    path = tmp_path / "model_0.pt"
+    runner.save(str(path))
     code = main(
         ["--checkpoint", str(path), "--seconds", "0.04", "--num-worlds", "1", "--save", str(tmp_path / "r.rrd")]
     )

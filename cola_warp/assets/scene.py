@@ -42,13 +42,13 @@ class SceneConfig:
     """Mass of the support body, kg."""
     support_inertia: float = 2.0
     """Diagonal inertia of the support body, kg m^2."""
-    slide_stiffness: float = 3000.0
+    slide_stiffness: float = 20000.0
     """Stiffness of the three object slides, N/m."""
     slide_damping: float = 200.0
     """Damping of the three object slides, N s/m."""
     slide_range: float = 0.1
     """Travel limit of each object slide, ± m."""
-    hinge_stiffness: tuple[float, float, float] = (4000.0, 6000.0, 300.0)
+    hinge_stiffness: tuple[float, float, float] = (8000.0, 12000.0, 300.0)
     """Stiffness of the roll, pitch and yaw hinges, N m/rad."""
     hinge_damping: float = 60.0
     """Damping of the three object hinges, N m s/rad."""

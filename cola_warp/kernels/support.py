@@ -1,7 +1,8 @@
 """The simulated human: the support body's wrench at physics rate.
 
 Horizontal velocity PID toward the applied velocity (force-capped, integral frozen while saturated),
-height PD toward the target plus gravity compensation, yaw PD toward the integrated yaw-rate target,
+height PD toward the target plus gravity compensation (the support body and the human's share of
+the object's weight, with that share's moment about the support body), yaw PD toward the integrated yaw-rate target,
 and a roll/pitch hold (the human keeps their hands level). The wrench goes to `xfrc_applied` of the
 support body; the human's effort is accumulated for the metrics.
 """
@@ -30,6 +31,10 @@ def support_wrench(
     caps: wp.vec3,
     acc_filter: float,
     comp_mass: wp.array[float],
+    xipos: wp.array2d[wp.vec3],
+    obj_body: int,
+    obj_mass: wp.array[float],
+    load_share: float,
     target_vel: wp.array[wp.vec2],
     target_height: wp.array[float],
     target_yaw_rate: wp.array[float],
@@ -75,5 +80,9 @@ def support_wrench(
     tilt = wp.cross(up, wp.vec3(0.0, 0.0, 1.0))
     txy = g[LVL_KP] * tilt - g[LVL_KD] * wp.vec3(omega[0], omega[1], 0.0)
 
-    xfrc[w, body] = wp.spatial_vector(f[0], f[1], fz, txy[0], txy[1], tz)
+    # feed-forward moment of the human's share of the object's weight, carried at its centre of mass
+    arm = xipos[w, obj_body] - wp.vec3(qpos[w, qpos_adr], qpos[w, qpos_adr + 1], z)
+    tff = wp.cross(arm, wp.vec3(0.0, 0.0, load_share * obj_mass[w] * gravity))
+
+    xfrc[w, body] = wp.spatial_vector(f[0], f[1], fz, txy[0] + tff[0], txy[1] + tff[1], tz)
     effort[w] = effort[w] + wp.length(f) + wp.abs(fz - comp_mass[w] * gravity)

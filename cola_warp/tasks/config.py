@@ -108,15 +108,19 @@ CARRY_ONLY = ("obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height", "support_
 
 @dataclass(frozen=True)
 class SupportConfig:
-    """The simulated human's controller (support-body wrench), per the public COLA release's gains."""
+    """The simulated human's controller (support-body wrench).
+
+    Started from the public COLA release's gains; the velocity integral (a position hold at zero
+    velocity) and force cap are higher because this human also steadies a 33 kg robot through the
+    welded object, and the level hold is stiff enough to carry a stretcher's moment."""
 
     vel_kp: float = 30.0
     """Horizontal velocity P gain, N/(m/s)."""
-    vel_ki: float = 60.0
+    vel_ki: float = 1500.0
     """Horizontal velocity I gain, N/m."""
     vel_kd: float = 0.1
     """Horizontal velocity D gain on the filtered acceleration, N/(m/s^2)."""
-    force_cap: float = 100.0
+    force_cap: float = 300.0
     """Horizontal force cap, N (the integral stops growing while saturated)."""
     height_kp: float = 800.0
     """Height P gain, N/m."""
@@ -124,17 +128,18 @@ class SupportConfig:
     """Height D gain, N s/m."""
     lift_cap: float = 300.0
     """Cap on the vertical PD force beyond gravity compensation, N."""
-    load_share: float = 0.5
-    """Share of the object's weight the human carries by feed-forward."""
+    load_share: float = 1.0
+    """Share of the object's weight (and its moment) the human carries by feed-forward; below 1 the robot
+    carries the rest (at the reference arm gains it then sags more than 5 cm under a full stretcher)."""
     yaw_kp: float = 40.0
     """Yaw P gain toward the integrated yaw target, N m/rad."""
     yaw_kd: float = 4.0
     """Yaw-rate gain, N m s/rad."""
     yaw_cap: float = 30.0
     """Yaw torque cap, N m."""
-    level_kp: float = 3000.0
+    level_kp: float = 20000.0
     """Roll/pitch hold P gain (the human keeps their hands level), N m/rad."""
-    level_kd: float = 150.0
+    level_kd: float = 400.0
     """Roll/pitch hold D gain, N m s/rad."""
     gain_range: Range = (0.8, 1.2)
     """Multiplicative range of every gain, drawn per world at reset."""

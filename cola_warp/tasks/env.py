@@ -185,7 +185,7 @@ class ColaEnv:
         wp.launch(K_sup.support_wrench, self.num_envs, inputs=[
             d.qpos, d.qvel, self.support_qpos, self.support_qvel, self.support_body,
             float(self.scene.model.opt.timestep), g, v["gains"], wp.vec3(s.force_cap, s.lift_cap, s.yaw_cap),
-            s.acc_filter, v["comp_mass"],
+            s.acc_filter, v["comp_mass"], d.xipos, self.obj_body, v["obj_mass"], s.load_share,
             v["applied_vel"], v["applied_height"], v["applied_wz"], v["integ"], v["prev_vel"], v["acc"],
             v["yaw_ref"], v["effort"], d.xfrc_applied])  # fmt: skip
 

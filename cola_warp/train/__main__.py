@@ -28,6 +28,8 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--run-dir", default=None, help="default runs/<stage>")
         s.add_argument("--save-interval", type=int, default=50)
         s.add_argument("--torch-compile", default=None, help="rsl-rl torch_compile_mode")
+        s.add_argument("--rrd-every", type=int, default=0, help="log world 0's rollout to an .rrd every N iterations")
+        s.add_argument("--rrd-seconds", type=float, default=4.0, help="length of those rollouts, s")
     e = sub.add_parser("export", help="export a checkpoint to ONNX and TorchScript with metadata")
     e.add_argument("checkpoint")
     e.add_argument("--out", default=None, help="folder (default: next to the checkpoint)")
@@ -51,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
                       history=args.history, seed=args.seed, base=args.base, baseline=args.baseline,
                       save_interval=args.save_interval, torch_compile=args.torch_compile)  # fmt: skip
         run_dir = Path(args.run_dir or f"runs/{args.command}")
-        final = train(a, run_dir, resume=args.resume)
+        final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)
         print(f"checkpoint: {final}")
         return 0
     except (ValueError, RuntimeError, FileNotFoundError) as err:

@@ -29,7 +29,11 @@ class _Checkpointing:
         saved = self.alg.save()
         saved["iter"] = self.current_learning_iteration
         env_rng = self.vec.env.rng.numpy().copy()
-        saved["infos"] = {"layout": self.layout, "rng": ck.rng_state(env_rng), **(infos or {})}
+        key = "student" if "student" in self.cfg else "actor"
+        saved["infos"] = {
+            "layout": self.layout, "rng": ck.rng_state(env_rng), "actor_cfg": self.cfg[key],
+            "actor_obs_groups": self.cfg["obs_groups"][key], "actor_key": f"{key}_state_dict", **(infos or {}),
+        }  # fmt: skip
         ck.atomic_save(saved, path)
 
     def load_resume(self, path: str) -> None:
@@ -55,10 +59,24 @@ class _Checkpointing:
                           "metric_ang_vel_err", "metric_height_err") if k in log)  # fmt: skip
         print(f"[{self.layout['stage']}] it {it + 1}/{total}  {fps:,.0f} steps/s  collect {kw['collect_time']:.2f}s  "
               f"learn {kw['learn_time']:.2f}s  reward {reward:.3f}  {track}  eta {eta:.0f}s", flush=True)  # fmt: skip
+        if self.rrd_every and (it + 1) % self.rrd_every == 0:
+            self._log_rollout(it + 1)
         if self.progress_file:
             with open(self.progress_file, "a") as f:
                 f.write(json.dumps({"it": it + 1, "steps_per_s": fps, "reward": reward, "collect_s": kw["collect_time"],
                                     "learn_s": kw["learn_time"], **log}) + "\n")  # fmt: skip
+
+    def _log_rollout(self, it: int) -> None:
+        """World 0's next seconds under the current deterministic policy, to rollout_<it>.rrd in the run folder.
+
+        It steps the training env itself (no second env on the device); those steps are not stored for
+        learning, so at most one transition of the next rollout straddles them."""
+        from cola_warp.viz.rollout import save_rollout_rrd
+
+        policy = self.alg.get_policy()
+        path = Path(self.logger.log_dir) / f"rollout_{it}.rrd"
+        with torch.inference_mode():
+            save_rollout_rrd(self.vec.env, policy, path, seconds=self.rrd_seconds, world_ids=(0,), reset=False)
 
 
 class ColaPPORunner(_Checkpointing, OnPolicyRunner):
@@ -69,7 +87,8 @@ class ColaDistillationRunner(_Checkpointing, DistillationRunner):
     """rsl-rl's DistillationRunner with cola_warp checkpoints."""
 
 
-def build(a: TrainArgs, run_dir: str | Path | None) -> tuple[_Checkpointing, ColaEnv]:
+def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
+          rrd_seconds: float = 4.0) -> tuple[_Checkpointing, ColaEnv]:  # fmt: skip
     """The env, its VecEnv and the runner of a stage; the previous stage's checkpoint is checked and loaded."""
     torch.manual_seed(a.seed)
     np.random.seed(a.seed)
@@ -89,6 +108,7 @@ def build(a: TrainArgs, run_dir: str | Path | None) -> tuple[_Checkpointing, Col
         runner = cls(vec, cfg, log_dir=str(run_dir) if run_dir else None, device=device)
     runner.vec = vec
     runner.progress_file = Path(run_dir) / "progress.jsonl" if run_dir else None
+    runner.rrd_every, runner.rrd_seconds = (rrd_every if run_dir else 0), rrd_seconds
     runner.layout = ck.layout(a.stage, a.mode, a.history_len, env.observation_dims, 29)
     original = runner.logger.log
     runner.logger.log = lambda **kw: runner._one_line_log(original, **kw)
@@ -110,9 +130,12 @@ def ck_actor(path: str) -> dict:
     return load_actor_state(path)
 
 
-def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None) -> Path | None:
-    """Runs `a.max_iterations` iterations (after a resumed count); returns the final checkpoint path."""
-    runner, _ = build(a, run_dir)
+def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None, rrd_every: int = 0,
+          rrd_seconds: float = 4.0) -> Path | None:  # fmt: skip
+    """Runs `a.max_iterations` iterations (after a resumed count); returns the final checkpoint path.
+
+    `rrd_every` > 0 logs world 0's rollout to `rollout_<it>.rrd` in the run folder every that many iterations."""
+    runner, _ = build(a, run_dir, rrd_every, rrd_seconds)
     if resume:
         runner.load_resume(resume)
     start = time.time()

@@ -8,7 +8,7 @@ import rerun as rr
 import warp as wp
 
 from cola_warp.tasks import ColaEnv
-from cola_warp.viz.policy import PolicyError, load_policy
+from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
 from cola_warp.viz.rollout import APPLICATION_ID, STAGES, make_config, record_rollout
 from cola_warp.viz.viewer import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT, open_sink
 
@@ -71,9 +71,13 @@ def main(argv: list[str] | None = None) -> int:
         return _fail("--num-worlds must be at least 1 and --seconds not negative")
     _quiet_warp()
     try:
-        cfg = make_config(args.stage, args.object, args.terrain, args.mode, args.num_worlds, args.device, args.seed)
+        # a training checkpoint knows its stage, mode and history: the env is built to match it
+        layout = checkpoint_layout(args.checkpoint) if args.checkpoint else None
+        stage, mode = (layout["stage"], layout["mode"]) if layout else (args.stage, args.mode)
+        history = layout["history"] if layout else None
+        cfg = make_config(stage, args.object, args.terrain, mode, args.num_worlds, args.device, args.seed, history)
         env = ColaEnv(cfg)
-        policy, what = load_policy(args.checkpoint, env, args.stage)
+        policy, what = load_policy(args.checkpoint, env, stage)
     except (PolicyError, ValueError, RuntimeError) as err:
         return _fail(str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__)
     rec = rr.RecordingStream(APPLICATION_ID, make_default=False)
@@ -81,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         where = open_sink(rec, args.save, args.web, args.web_port, args.grpc_port)
     except Exception as err:  # noqa: BLE001 - a busy port or unwritable path: one line, not a traceback
         return _fail(f"cannot open the rerun sink: {type(err).__name__}: {err}".splitlines()[0])
-    print(f"{args.stage} env, {args.object if cfg.is_carry else 'no object'}, {args.terrain}, {args.num_worlds} "
+    print(f"{stage} env, {args.object if cfg.is_carry else 'no object'}, {args.terrain}, {args.num_worlds} "
           f"world(s), {args.seconds:g} s; {what}; {where}", flush=True)  # fmt: skip
     frames = record_rollout(env, policy, args.seconds, range(args.num_worlds), rec, realtime=args.realtime)
     rec.flush(timeout_sec=FLUSH_TIMEOUT)

@@ -1,10 +1,10 @@
 """Policies to roll out: zero actions (hold the default pose), an rsl-rl .pt checkpoint or an exported .onnx."""
 
-import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import torch
+from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from cola_warp.tasks import ColaEnv
@@ -60,58 +60,41 @@ def _concat(obs: TensorDict, groups: Sequence[str]) -> torch.Tensor:
     return torch.cat([obs[g] for g in groups], dim=1) if len(groups) > 1 else obs[groups[0]]
 
 
-def _mlp_from_state_dict(state: dict[str, torch.Tensor]) -> tuple[torch.nn.Sequential, str]:
-    """An ELU MLP from the `actor.N.weight` (or `student.N.weight`) entries of an rsl-rl state dict."""
-    for prefix in ("actor", "student"):
-        idx = sorted(int(m.group(1)) for k in state if (m := re.fullmatch(rf"{prefix}\.(\d+)\.weight", k)))
-        if idx:
-            break
-    else:
-        raise PolicyError("checkpoint has no actor.N.weight (or student.N.weight) layers")
-    layers: list[torch.nn.Module] = []
-    for j, i in enumerate(idx):
-        w, b = state[f"{prefix}.{i}.weight"], state.get(f"{prefix}.{i}.bias")
-        if w.ndim != 2:
-            raise PolicyError(f"checkpoint layer {prefix}.{i}.weight is not a matrix (shape {tuple(w.shape)})")
-        lin = torch.nn.Linear(w.shape[1], w.shape[0], bias=b is not None)
-        with torch.no_grad():
-            lin.weight.copy_(w)
-            if b is not None:
-                lin.bias.copy_(b)
-        layers.append(lin)
-        if j < len(idx) - 1:
-            layers.append(torch.nn.ELU())
-    return torch.nn.Sequential(*layers), prefix
-
-
-def _normalizer(state: dict[str, torch.Tensor], prefix: str) -> Callable[[torch.Tensor], torch.Tensor]:
-    """rsl-rl's empirical observation normalizer when the checkpoint carries one, else the identity."""
-    key = f"{prefix}_obs_normalizer"
-    mean, std = state.get(f"{key}._mean"), state.get(f"{key}._std")
-    if mean is None or std is None:
-        return lambda x: x
-    return lambda x: (x - mean.to(x.device)) / (std.to(x.device) + 1e-2)
+def checkpoint_layout(path: str | Path) -> dict | None:
+    """The layout (stage, mode, history, observation widths) a cola_warp checkpoint was trained with, if any."""
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception:  # noqa: BLE001 - load_pt reports unreadable files
+        return None
+    infos = ckpt.get("infos") if isinstance(ckpt, dict) else None
+    return infos.get("layout") if isinstance(infos, dict) else None
 
 
 def load_pt(path: Path, env: ColaEnv, stage: str) -> Policy:
-    """An rsl-rl checkpoint (`model_state_dict`): its actor MLP, run on the env's device."""
+    """A cola_warp training checkpoint: its actor (or student) rebuilt from the recorded config, deterministic."""
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # noqa: BLE001 - any unreadable file is a one-line error
         raise PolicyError(f"cannot read checkpoint {path}: {_first_line(err)}") from None
-    state = ckpt.get("model_state_dict") if isinstance(ckpt, dict) else None
-    if not isinstance(state, dict):
-        raise PolicyError(f"checkpoint {path} has no 'model_state_dict'")
-    net, prefix = _mlp_from_state_dict(state)
-    net = net.to(env.torch_device).eval()
-    groups = _select_groups(env.obs, net[0].in_features, stage)
-    norm = _normalizer(state, prefix)
-    if net[-1].out_features != NUM_JOINTS:
-        raise PolicyError(f"checkpoint actor outputs {net[-1].out_features} actions, the env takes {NUM_JOINTS}")
+    infos = ckpt.get("infos") if isinstance(ckpt, dict) else None
+    if not isinstance(infos, dict) or "actor_cfg" not in infos:
+        raise PolicyError(f"checkpoint {path} is not a cola_warp training checkpoint (no actor config recorded)")
+    groups = list(infos["actor_obs_groups"])
+    missing = [g for g in groups if g not in env.obs.keys()]
+    if missing:
+        raise PolicyError(f"checkpoint {path} reads observation groups {missing} that the {stage} env does not have")
+    cls, kwargs = resolve_class(infos["actor_cfg"])
+    kwargs.pop("base_checkpoint", None)  # the base's weights are part of the saved state
+    try:
+        model = cls(env.obs, {"actor": groups}, "actor", NUM_JOINTS, **kwargs)
+        model.load_state_dict(ckpt[infos["actor_key"]])
+    except (RuntimeError, KeyError, ValueError) as err:
+        raise PolicyError(f"checkpoint {path} does not fit this env: {_first_line(err)}") from None
+    model = model.to(env.torch_device).eval()
 
     def policy(obs: TensorDict) -> torch.Tensor:
         with torch.no_grad():
-            return net(norm(_concat(obs, groups)))
+            return model(obs)
 
     return policy
 
