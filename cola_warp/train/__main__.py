@@ -1,4 +1,8 @@
-"""`python -m cola_warp.train {wbc,teacher,student,export}`: the three COLA stages on rsl-rl."""
+"""`python -m cola_warp.train {wbc,teacher,student,export}`: the three COLA stages on rsl-rl.
+
+Multi-GPU: `torchrun --nproc_per_node=N -m cola_warp.train <stage> ...` runs one rank per GPU, each
+with --num-envs worlds of its own; rsl-rl averages the gradients and only rank 0 writes the run folder.
+"""
 
 import argparse
 import sys
@@ -17,7 +21,7 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--mode", choices=["follower", "leader"], default="leader")
         s.add_argument("--object", default="box", help="box, rod, stretcher, desk or mixed")
         s.add_argument("--terrain", choices=["flat", "slope"], default="flat")
-        s.add_argument("--num-envs", type=int, default=4096, help="worlds (per GPU under torchrun)")
+        s.add_argument("--num-envs", type=int, default=4096, help="worlds per rank (per GPU under torchrun)")
         s.add_argument("--device", default="cuda")
         s.add_argument("--max-iterations", type=int, default=1500)
         s.add_argument("--history", type=int, default=None, help="default 10 (25 for the student)")
@@ -46,15 +50,18 @@ def main(argv: list[str] | None = None) -> int:
             for path in export_checkpoint(args.checkpoint, args.out):
                 print(path)
             return 0
+        from cola_warp.train.distributed import current_rank, place
         from cola_warp.train.runner import train
 
         a = TrainArgs(stage=args.command, mode=args.mode, object=args.object, terrain=args.terrain,
                       num_envs=args.num_envs, device=args.device, max_iterations=args.max_iterations,
                       history=args.history, seed=args.seed, base=args.base, baseline=args.baseline,
                       save_interval=args.save_interval, torch_compile=args.torch_compile)  # fmt: skip
-        run_dir = Path(args.run_dir or f"runs/{args.command}")
+        rank = current_rank()
+        a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)
-        print(f"checkpoint: {final}")
+        if rank.is_main:
+            print(f"checkpoint: {final}")
         return 0
     except (ValueError, RuntimeError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -46,6 +46,10 @@ class _Checkpointing:
 
     def _one_line_log(self, original, **kw) -> None:
         lg = self.logger
+        if lg.writer is None:  # not rank 0 of a torchrun job, or no run folder: rsl-rl logs nothing either
+            with contextlib.redirect_stdout(io.StringIO()):
+                original(**kw)
+            return
         it, total = kw["it"], kw["total_it"]
         with contextlib.redirect_stdout(io.StringIO()):
             original(**kw)
