@@ -80,3 +80,22 @@ def test_training_logs_rollouts_to_rrd(tmp_path):
     files = sorted(p.name for p in tmp_path.glob("rollout_*.rrd"))
     assert files == ["rollout_1.rrd", "rollout_2.rrd"]
     assert all((tmp_path / f).stat().st_size > 0 for f in files)
+
+
+def test_replay_tracks_the_mjwarp_rollout(chain, tmp_path, capsys):
+    """Native MuJoCo with its own observations follows the MJWarp rollout of the same exported policy."""
+    from cola_warp.train.replay import replay
+
+    assert main(["export", str(latest(chain["wbc"])), "--out", str(tmp_path)]) == 0
+    result = replay(tmp_path / "policy.onnx", seconds=0.5)
+    s = result["summary"]
+    assert s["steps"] == 25
+    assert s["joint_rmse"] < 0.05 and s["final_base_pos_err"] < 0.05
+    assert main(["replay", "--onnx", str(tmp_path / "policy.onnx"), "--seconds", "0.2"]) == 0
+    assert "sim-to-sim over 10 policy steps" in capsys.readouterr().out
+
+
+def test_replay_refuses_privileged_policies(chain, tmp_path, capsys):
+    assert main(["export", str(latest(chain["teacher"])), "--out", str(tmp_path)]) == 0
+    assert main(["replay", "--onnx", str(tmp_path / "policy.onnx")]) == 2
+    assert "only proprioceptive policies" in capsys.readouterr().err

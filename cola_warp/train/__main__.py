@@ -34,6 +34,10 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--torch-compile", default=None, help="rsl-rl torch_compile_mode")
         s.add_argument("--rrd-every", type=int, default=0, help="log world 0's rollout to an .rrd every N iterations")
         s.add_argument("--rrd-seconds", type=float, default=4.0, help="length of those rollouts, s")
+    r = sub.add_parser("replay", help="sim-to-sim: the exported policy in native MuJoCo vs the MJWarp rollout")
+    r.add_argument("--onnx", required=True, help="exported policy.onnx (WBC or student)")
+    r.add_argument("--seconds", type=float, default=1.0)
+    r.add_argument("--seed", type=int, default=0)
     e = sub.add_parser("export", help="export a checkpoint to ONNX and TorchScript with metadata")
     e.add_argument("checkpoint")
     e.add_argument("--out", default=None, help="folder (default: next to the checkpoint)")
@@ -49,6 +53,14 @@ def main(argv: list[str] | None = None) -> int:
 
             for path in export_checkpoint(args.checkpoint, args.out):
                 print(path)
+            return 0
+        if args.command == "replay":
+            from cola_warp.train.replay import replay
+
+            result = replay(args.onnx, args.seconds, args.seed)["summary"]
+            print(f"sim-to-sim over {result['steps']} policy steps: joint RMSE {result['joint_rmse']:.4f} rad, "
+                  f"base position error {result['base_pos_err']:.4f} m (final {result['final_base_pos_err']:.4f} m), "
+                  f"action RMSE {result['action_rmse']:.4f}")  # fmt: skip
             return 0
         from cola_warp.train.distributed import current_rank, place
         from cola_warp.train.runner import train
