@@ -99,3 +99,38 @@ def test_replay_refuses_privileged_policies(chain, tmp_path, capsys):
     assert main(["export", str(latest(chain["teacher"])), "--out", str(tmp_path)]) == 0
     assert main(["replay", "--onnx", str(tmp_path / "policy.onnx")]) == 2
     assert "only proprioceptive policies" in capsys.readouterr().err
+
+
+def _exported_matches_model(ckpt: Path, args, out: Path) -> None:
+    """The TorchScript export gives the model's deterministic actions on the env's observations."""
+    from cola_warp.train.runner import build
+
+    assert main(["export", str(ckpt), "--out", str(out)]) == 0
+    runner, env = build(args, None)
+    key = "student" if args.stage == "student" else "actor"
+    runner.load(str(ckpt), {key: True, "teacher": args.stage == "student"}, strict=True, map_location="cpu")
+    policy = runner.alg.get_policy().eval()
+    with torch.no_grad():
+        x = torch.cat([env.obs[g] for g in runner.cfg["obs_groups"][key]], dim=-1)
+        torch.testing.assert_close(torch.jit.load(str(out / "policy.pt"))(x), policy(env.obs))
+
+
+def test_baselines_train_and_export(chain, tmp_path):
+    from cola_warp.train.stages import TrainArgs
+
+    wbc = str(latest(chain["wbc"]))
+    goal_run, tr_run = tmp_path / "goal", tmp_path / "transformer"
+    assert main(["teacher", *COMMON, "--run-dir", str(goal_run), "--base", wbc, "--baseline", "explicit_goal"]) == 0
+    goal = latest(goal_run)
+    _exported_matches_model(goal, TrainArgs(stage="teacher", num_envs=1, device="cpu", base=wbc,
+                                            baseline="explicit_goal"), tmp_path / "goal_export")  # fmt: skip
+    args = ["student", *COMMON, "--run-dir", str(tr_run), "--base", str(goal), "--baseline", "transformer"]
+    assert main(args) == 0
+    student = TrainArgs(stage="student", num_envs=1, device="cpu", base=str(goal), baseline="transformer",
+                        teacher_model="cola_warp.train.models.GoalEstimationModel")  # fmt: skip
+    _exported_matches_model(latest(tr_run), student, tmp_path / "tr_export")
+
+
+def test_baseline_of_another_stage_is_refused(capsys):
+    assert main(["wbc", *COMMON, "--baseline", "transformer"]) == 2
+    assert "belongs to the student stage" in capsys.readouterr().err

@@ -8,8 +8,14 @@ import copy
 
 import torch
 from rsl_rl.models import MLPModel
+from rsl_rl.modules import MLP
 from tensordict import TensorDict
 from torch import nn
+
+from cola_warp.kernels.observations import COMMAND_DIM, POLICY_FRAME
+
+GOAL_DIM = 4
+"""The lower-body goal command the explicit-goal baseline estimates: vx, vy, wz, height."""
 
 
 def load_actor_state(path: str) -> dict:
@@ -46,11 +52,13 @@ class ResidualMLPModel(MLPModel):
         self.base.eval()  # the base stays frozen (normalizer statistics included)
         return self
 
-    def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False):
+    def _mean(self, obs: TensorDict) -> torch.Tensor:
         with torch.no_grad():
             base = self.base(obs)
-        residual = self.mlp(self.get_latent(obs, masks, hidden_state))
-        mean = base + residual
+        return base + self.mlp(self.get_latent(obs))
+
+    def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False):
+        mean = self._mean(obs)
         if self.distribution is not None:
             if stochastic_output:
                 self.distribution.update(mean)
@@ -65,23 +73,88 @@ class ResidualMLPModel(MLPModel):
         return _ExportResidual(self)
 
 
-class _ExportResidual(nn.Module):
-    """base(x[:, :policy_dim]) + residual(x): deterministic, on the concatenated actor observations."""
+class GoalEstimationModel(ResidualMLPModel):
+    """Baseline "explicit goal estimation": the MLP predicts the WBC command (vx, vy, wz, height) that the
+    frozen base then follows; no residual on the actions."""
 
-    is_recurrent: bool = False
+    def __init__(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int,
+                 **kwargs) -> None:  # fmt: skip
+        super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
+        hidden = kwargs.get("hidden_dims", (512, 256, 128))
+        self.mlp = MLP(self._get_latent_dim(), GOAL_DIM, hidden, kwargs.get("activation", "elu"))
+        self.command_at = int(obs[obs_groups[obs_set][0]].shape[1]) - COMMAND_DIM
 
-    def __init__(self, model: ResidualMLPModel) -> None:
+    def _mean(self, obs: TensorDict) -> torch.Tensor:
+        goal = self.mlp(self.get_latent(obs))
+        proprio = obs[self.base.obs_groups[0]]
+        return self.base.mlp(self.base.obs_normalizer(with_goal(proprio, goal, self.command_at)))
+
+    def as_jit(self) -> nn.Module:
+        return _ExportGoal(self)
+
+    def as_onnx(self, verbose: bool) -> nn.Module:
+        return _ExportGoal(self)
+
+
+def with_goal(proprio: torch.Tensor, goal: torch.Tensor, at: int) -> torch.Tensor:
+    """The proprioceptive observation with its goal command columns [at, at + 4) replaced."""
+    return torch.cat([proprio[:, :at], goal, proprio[:, at + goal.shape[1] :]], dim=1)
+
+
+class TransformerStudentModel(MLPModel):
+    """Baseline student: a transformer encoder over the history frames (one token each, plus the command),
+    mean-pooled, then the MLP head."""
+
+    def __init__(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int,
+                 d_model: int = 64, num_layers: int = 2, num_heads: int = 4, **kwargs) -> None:  # fmt: skip
+        super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
+        width = int(self.obs_dim)
+        self.frames = (width - COMMAND_DIM) // POLICY_FRAME
+        if self.frames * POLICY_FRAME + COMMAND_DIM != width:
+            raise ValueError(f"the transformer student reads the policy group only (width {width} is not L x 97 + 18)")
+        self.encoder = _HistoryEncoder(self.frames, d_model, num_layers, num_heads)
+        hidden = kwargs.get("hidden_dims", (512, 256, 128))
+        out = self.distribution.input_dim if self.distribution is not None else output_dim
+        self.mlp = MLP(d_model, out, hidden, kwargs.get("activation", "elu"))
+        if self.distribution is not None:
+            self.distribution.init_mlp_weights(self.mlp)
+
+    def get_latent(self, obs: TensorDict, masks=None, hidden_state=None) -> torch.Tensor:
+        return self.encoder(super().get_latent(obs, masks, hidden_state))
+
+    def as_jit(self) -> nn.Module:
+        return _ExportTransformer(self)
+
+    def as_onnx(self, verbose: bool) -> nn.Module:
+        return _ExportTransformer(self)
+
+
+class _HistoryEncoder(nn.Module):
+    """(batch, L x 97 + 18) → tokens (L frames + 1 command) → transformer → mean pool (batch, d_model)."""
+
+    def __init__(self, frames: int, d_model: int, num_layers: int, num_heads: int) -> None:
         super().__init__()
-        self.base_normalizer = copy.deepcopy(model.base.obs_normalizer)
-        self.base_mlp = copy.deepcopy(model.base.mlp)
-        self.obs_normalizer = copy.deepcopy(model.obs_normalizer)
-        self.mlp = copy.deepcopy(model.mlp)
-        self.base_dim = int(model.base.obs_dim)
-        self.input_size = int(model.obs_dim)
+        self.frames, self.frame_dim = frames, POLICY_FRAME
+        self.frame_in = nn.Linear(POLICY_FRAME, d_model)
+        self.command_in = nn.Linear(COMMAND_DIM, d_model)
+        self.position = nn.Parameter(torch.zeros(frames + 1, d_model))
+        layer = nn.TransformerEncoderLayer(d_model, num_heads, 2 * d_model, dropout=0.0, batch_first=True)
+        self.encoder = nn.TransformerEncoder(layer, num_layers, enable_nested_tensor=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        base = self.base_mlp(self.base_normalizer(x[:, : self.base_dim]))
-        return base + self.mlp(self.obs_normalizer(x))
+        n = x.shape[0]
+        split = self.frames * self.frame_dim
+        frames = self.frame_in(x[:, :split].reshape(n, self.frames, self.frame_dim))
+        command = self.command_in(x[:, split:]).unsqueeze(1)
+        tokens = torch.cat([frames, command], dim=1) + self.position
+        return self.encoder(tokens).mean(dim=1)
+
+
+class _ExportModule(nn.Module):
+    """What rsl-rl's exporters expect of a model: deterministic forward on the concatenated observations."""
+
+    is_recurrent: bool = False
+    input_size: int
 
     @torch.jit.export
     def reset(self) -> None:
@@ -97,3 +170,52 @@ class _ExportResidual(nn.Module):
     @property
     def output_names(self) -> list[str]:
         return ["actions"]
+
+
+class _ExportGoal(_ExportModule):
+    """base(proprio with the estimated goal) on the concatenated actor observations."""
+
+    def __init__(self, model: GoalEstimationModel) -> None:
+        super().__init__()
+        self.base_normalizer = copy.deepcopy(model.base.obs_normalizer)
+        self.base_mlp = copy.deepcopy(model.base.mlp)
+        self.obs_normalizer = copy.deepcopy(model.obs_normalizer)
+        self.mlp = copy.deepcopy(model.mlp)
+        self.base_dim, self.command_at, self.input_size = int(model.base.obs_dim), model.command_at, int(model.obs_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        goal = self.mlp(self.obs_normalizer(x))
+        return self.base_mlp(self.base_normalizer(with_goal(x[:, : self.base_dim], goal, self.command_at)))
+
+
+class _ExportTransformer(_ExportModule):
+    """mlp(encoder(normalized obs))."""
+
+    def __init__(self, model: TransformerStudentModel) -> None:
+        super().__init__()
+        self.obs_normalizer = copy.deepcopy(model.obs_normalizer)
+        self.encoder = copy.deepcopy(model.encoder)
+        self.mlp = copy.deepcopy(model.mlp)
+        self.deterministic_output = (model.distribution.as_deterministic_output_module()
+                                     if model.distribution is not None else nn.Identity())  # fmt: skip
+        self.input_size = int(model.obs_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.deterministic_output(self.mlp(self.encoder(self.obs_normalizer(x))))
+
+
+class _ExportResidual(_ExportModule):
+    """base(x[:, :policy_dim]) + residual(x): deterministic, on the concatenated actor observations."""
+
+    def __init__(self, model: ResidualMLPModel) -> None:
+        super().__init__()
+        self.base_normalizer = copy.deepcopy(model.base.obs_normalizer)
+        self.base_mlp = copy.deepcopy(model.base.mlp)
+        self.obs_normalizer = copy.deepcopy(model.obs_normalizer)
+        self.mlp = copy.deepcopy(model.mlp)
+        self.base_dim = int(model.base.obs_dim)
+        self.input_size = int(model.obs_dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        base = self.base_mlp(self.base_normalizer(x[:, : self.base_dim]))
+        return base + self.mlp(self.obs_normalizer(x))

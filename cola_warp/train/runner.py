@@ -5,7 +5,7 @@ import io
 import json
 import statistics
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -102,6 +102,7 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
         base = torch.load(a.base, map_location="cpu", weights_only=False)
         ck.check_layout(base, {}, a.base, stage_from="teacher")
         teacher_hist = base["infos"]["layout"]["history"]
+        a = replace(a, teacher_model=base["infos"]["actor_cfg"]["class_name"])
     elif a.stage == "teacher":
         ck.check_layout(torch.load(a.base, map_location="cpu", weights_only=False), {}, a.base, stage_from="wbc")
     vec = ColaVecEnv(env, teacher_history=teacher_hist)

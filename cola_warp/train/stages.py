@@ -5,7 +5,8 @@ from dataclasses import dataclass
 from cola_warp.tasks.config import TaskConfig, carry_config, wbc_config
 
 STAGES = ("wbc", "teacher", "student")
-BASELINES = ("none", "vanilla_mlp")
+BASELINES = ("none", "vanilla_mlp", "explicit_goal", "transformer")
+"""Teacher-stage baselines: vanilla_mlp, explicit_goal; student-stage baseline: transformer."""
 HIDDEN = [512, 256, 128]
 
 
@@ -41,15 +42,25 @@ class TrainArgs:
     """Rollout length per iteration."""
     torch_compile: str | None = None
     """rsl-rl's torch_compile_mode (e.g. "max-autotune-no-cudagraphs"), or None."""
+    teacher_model: str | None = None
+    """Student stage: the teacher's model class, read from its checkpoint."""
 
     def __post_init__(self) -> None:
         if self.stage not in STAGES:
             raise ValueError(f"unknown stage {self.stage!r}; choose one of {list(STAGES)}")
         if self.baseline not in BASELINES:
             raise ValueError(f"unknown baseline {self.baseline!r}; choose one of {list(BASELINES)}")
+        stage_of = {"vanilla_mlp": "teacher", "explicit_goal": "teacher", "transformer": "student"}
+        if self.baseline != "none" and stage_of[self.baseline] != self.stage:
+            raise ValueError(f"baseline {self.baseline!r} belongs to the {stage_of[self.baseline]} stage")
         if self.stage != "wbc" and not self.base:
             prev = "a WBC" if self.stage == "teacher" else "a teacher"
             raise ValueError(f"stage {self.stage!r} needs --base: {prev} checkpoint")
+
+    @property
+    def teacher_class(self) -> str:
+        """The teacher model class a student distils (set by `build` from the teacher checkpoint)."""
+        return self.teacher_model or "cola_warp.train.models.ResidualMLPModel"
 
     @property
     def history_len(self) -> int:
@@ -89,7 +100,8 @@ def runner_config(a: TrainArgs) -> dict:
         if a.baseline == "vanilla_mlp":
             actor, actor_groups = _actor(HIDDEN), ["policy"]
         else:
-            actor = _actor(HIDDEN) | {"class_name": "cola_warp.train.models.ResidualMLPModel",
+            model = "GoalEstimationModel" if a.baseline == "explicit_goal" else "ResidualMLPModel"
+            actor = _actor(HIDDEN) | {"class_name": f"cola_warp.train.models.{model}",
                                       "base_checkpoint": a.base, "base_hidden_dims": HIDDEN}  # fmt: skip
             actor["distribution_cfg"] = actor["distribution_cfg"] | {"init_std": 0.3}
             actor_groups = ["policy", "privileged"]
@@ -98,10 +110,11 @@ def runner_config(a: TrainArgs) -> dict:
     else:
         student = _actor(HIDDEN) | {"distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution",
                                                          "init_std": 0.1}}  # fmt: skip
-        teacher = _actor(HIDDEN) | {"class_name": "cola_warp.train.models.ResidualMLPModel",
-                                    "base_hidden_dims": HIDDEN}  # fmt: skip
+        if a.baseline == "transformer":
+            student["class_name"] = "cola_warp.train.models.TransformerStudentModel"
+        teacher = _actor(HIDDEN) | {"class_name": a.teacher_class, "base_hidden_dims": HIDDEN}  # fmt: skip
         cfg.update(algorithm={"class_name": "rsl_rl.algorithms.Distillation", "num_learning_epochs": 2,
-                              "learning_rate": 1e-3, "gradient_length": 15, "max_grad_norm": 1.0,
+                              "learning_rate": 1e-3, "gradient_length": 24, "max_grad_norm": 1.0,
                               "loss_type": "mse"},
                    student=student, teacher=teacher,
                    obs_groups={"student": ["policy"], "teacher": ["teacher_policy", "teacher_privileged"]})  # fmt: skip
