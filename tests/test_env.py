@@ -166,3 +166,17 @@ def test_replace_keeps_validation():
     assert dataclasses.replace(cfg, num_envs=3).num_envs == 3
     with pytest.raises(ValueError):
         dataclasses.replace(cfg, history=0)
+
+
+def test_base_actions_are_added_before_clipping(leader):
+    """step(a, base_actions=b) drives the joints exactly as step(a + b); the base is dropped afterwards."""
+    torch.manual_seed(0)
+    a, b = torch.randn(N, 29), torch.randn(N, 29)
+    leader.reset()
+    leader.step(a, base_actions=b)
+    with_base = leader.world.ctrl.clone()
+    leader.step(a + b)
+    torch.testing.assert_close(leader.world.ctrl, with_base)
+    assert not leader.t_base_action.any()
+    with pytest.raises(ValueError, match="actions must have shape"):
+        leader.step(a, base_actions=torch.zeros(N, 3))

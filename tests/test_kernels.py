@@ -44,13 +44,13 @@ def test_apply_actions():
     base = rand(n, j)
     scale, default = rand(j, lo=0.1, hi=1), rand(j)
     last0 = rand(n, j)
-    for use_base in (0, 1):
+    for use_base in (0, 1):  # a zero base array is the env's "no base policy"
         last, prev, ctrl = (
             arr(last0),
             wp.zeros((n, j), dtype=float, device=DEV),
             wp.zeros((n, j), dtype=float, device=DEV),
         )
-        wp.launch(K_act.apply_actions, (n, j), inputs=[arr(a), arr(base), use_base, clip, arr(scale), arr(default)],
+        wp.launch(K_act.apply_actions, (n, j), inputs=[arr(a), arr(base * use_base), clip, arr(scale), arr(default)],
                   outputs=[last, prev, ctrl], device=DEV)  # fmt: skip
         ref = np.where(np.isfinite(a), a, 0.0) + (base if use_base else 0.0)
         ref = np.clip(ref, -clip, clip)
@@ -299,7 +299,7 @@ def test_compute_rewards():
 
 # -- terminations ------------------------------------------------------------------------------------------
 def test_check_terminations():
-    n = 6
+    n = 7
     base = np.zeros((n, 15), np.float32)
     base[:, 8] = -1.0
     base[:, 9] = 0.7
@@ -310,20 +310,35 @@ def test_check_terminations():
     quat = np.tile(np.float32([0, 0, 0, 1]), (n, 1))
     bad = np.zeros(n, np.int32)
     bad[4] = 1
-    steps = np.array([0, 0, 0, 0, 0, 99], np.int32)
+    contact = arr([0, 0, 0, 0, 0, 0, 1], wp.int32)  # world 6: a knee on the ground
+    steps = np.array([0, 0, 0, 0, 0, 99, 0], np.int32)
     out = [wp.zeros(n, dtype=wp.int32, device=DEV) for _ in range(3)]
     failures = wp.zeros((n, 3), dtype=wp.int32, device=DEV)
-    step_w = arr(steps, int) if False else wp.array(steps.astype(np.int32), dtype=int, device=DEV)
+    step_w = wp.array(steps, dtype=int, device=DEV)
     wp.launch(K_term.check_terminations, n, inputs=[
         arr(base), wp.array(obj_pose, dtype=wp.vec3, device=DEV), wp.array(quat, dtype=wp.quat, device=DEV),
-        arr(bad, wp.int32), step_w, 100, 0.3, float(np.cos(1.0)), float(np.cos(0.8)), 0.35, 1],
+        arr(bad, wp.int32), contact, step_w, 100, 0.3, float(np.cos(1.0)), float(np.cos(0.8)), 0.35, 1],
         outputs=[*out, failures], device=DEV)  # fmt: skip
     term, trunc, done = (o.numpy() for o in out)
-    np.testing.assert_array_equal(term, [0, 1, 1, 1, 1, 0])
-    np.testing.assert_array_equal(trunc, [0, 0, 0, 0, 0, 1])
-    np.testing.assert_array_equal(done, [0, 1, 1, 1, 1, 1])
-    np.testing.assert_array_equal(failures.numpy(), [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 0]])
+    np.testing.assert_array_equal(term, [0, 1, 1, 1, 1, 0, 1])
+    np.testing.assert_array_equal(trunc, [0, 0, 0, 0, 0, 1, 0])
+    np.testing.assert_array_equal(done, [0, 1, 1, 1, 1, 1, 1])
+    expected = [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 0], [1, 0, 0]]
+    np.testing.assert_array_equal(failures.numpy(), expected)
     np.testing.assert_array_equal(step_w.numpy(), steps + 1)
+    assert not contact.numpy().any()  # the contact flags are consumed
+
+
+def test_flag_body_contacts():
+    """Only active contacts (dist <= 0, index < nacon) of non-foot robot geoms flag their world."""
+    illegal = arr([0, 1, 0, 1], wp.int32)  # geoms 1 and 3: e.g. a shin and the torso; 0 floor, 2 a foot
+    geom = wp.array(np.array([[0, 2], [0, 1], [3, 0], [0, 1], [0, 3]], np.int32), dtype=wp.vec2i, device=DEV)
+    dist = arr([-0.01, -0.01, 0.0, 0.02, -0.01])
+    worldid = wp.array(np.array([0, 1, 2, 3, 4], np.int32), dtype=int, device=DEV)
+    nacon = wp.array(np.array([4], np.int32), dtype=int, device=DEV)  # slot 4 is stale
+    flags = wp.zeros(5, dtype=wp.int32, device=DEV)
+    wp.launch(K_term.flag_body_contacts, 5, inputs=[nacon, geom, dist, worldid, illegal], outputs=[flags], device=DEV)
+    np.testing.assert_array_equal(flags.numpy(), [0, 1, 1, 0, 0])
 
 
 # -- metrics -----------------------------------------------------------------------------------------------

@@ -9,7 +9,6 @@ wp.set_module_options({"enable_backward": False})
 def apply_actions(
     actions: wp.array2d[float],
     base: wp.array2d[float],
-    use_base: int,
     clip: float,
     scale: wp.array[float],
     default_pose: wp.array[float],
@@ -17,13 +16,13 @@ def apply_actions(
     prev: wp.array2d[float],
     ctrl: wp.array2d[float],
 ):
-    """ctrl = default + scale * clip(base + a); non-finite actions count as zero. Keeps the last two actions."""
+    """ctrl = default + scale * clip(base + a) (base: zeros unless a base policy's action is given);
+    non-finite actions count as zero. Keeps the last two actions."""
     w, j = wp.tid()
     a = actions[w, j]
     if not wp.isfinite(a):
         a = 0.0
-    if use_base != 0:
-        a = a + base[w, j]
+    a = a + base[w, j]
     a = wp.clamp(a, -clip, clip)
     prev[w, j] = last[w, j]
     last[w, j] = a

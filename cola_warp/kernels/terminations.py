@@ -1,8 +1,27 @@
-"""Episode ends: fall (pelvis height or tilt), object dropped or tilted, diverged physics; time-outs apart."""
+"""Episode ends: fall (pelvis height or tilt, or a non-foot body on the ground), object dropped or tilted,
+diverged physics; time-outs apart."""
 
 import warp as wp
 
 wp.set_module_options({"enable_backward": False})
+
+
+@wp.kernel
+def flag_body_contacts(
+    nacon: wp.array[int],
+    geom: wp.array[wp.vec2i],
+    dist: wp.array[float],
+    worldid: wp.array[int],
+    illegal: wp.array[wp.int32],
+    flags: wp.array[wp.int32],
+):
+    """flags[w] = 1 where a robot geom other than the feet touches the ground (one thread per contact slot)."""
+    i = wp.tid()
+    if i >= nacon[0] or dist[i] > 0.0:
+        return
+    g = geom[i]
+    if illegal[g[0]] != 0 or illegal[g[1]] != 0:
+        flags[worldid[i]] = 1
 
 
 @wp.kernel
@@ -11,6 +30,7 @@ def check_terminations(
     obj_pose: wp.array2d[wp.vec3],
     obj_quat: wp.array[wp.quat],
     bad: wp.array[wp.int32],
+    body_contact: wp.array[wp.int32],
     step_count: wp.array[int],
     max_steps: int,
     min_height: float,
@@ -27,7 +47,8 @@ def check_terminations(
     w = wp.tid()
     steps = step_count[w] + 1
     step_count[w] = steps
-    fell = base[w, 9] < min_height or -base[w, 8] < min_up
+    fell = base[w, 9] < min_height or -base[w, 8] < min_up or body_contact[w] != 0
+    body_contact[w] = 0  # consumed: the contact kernel sets it again next step
     lost = False
     if has_object != 0:
         up = wp.quat_rotate(obj_quat[w], wp.vec3(0.0, 0.0, 1.0))

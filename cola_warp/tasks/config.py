@@ -162,6 +162,8 @@ class TerminationConfig:
     """Fall: pelvis below this height above the terrain, m."""
     max_tilt: float = 1.0
     """Fall: pelvis tilt beyond this angle, rad."""
+    body_contact: bool = True
+    """Fall: any robot geom but the feet touches the ground."""
     max_object_tilt: float = 0.8
     """Object tilted: its roll or pitch beyond this, rad."""
     max_end_drop: float = 0.35

@@ -58,6 +58,7 @@ class ColaEnv:
         self._layout(m)
         self._allocate()
         self._graph = None
+        self._base_given = False
         self.world.pre_physics.append(self._launch_support)
         self.world.randomize.append(self._launch_randomize)
         with wp.ScopedDevice(self.device):
@@ -79,6 +80,9 @@ class ColaEnv:
         self.sites = wp.vec4i(*(_site(m, s) for s in ("left_foot", "right_foot", "left_palm", "right_palm")))
         self.hand_bodies = wp.vec2i(*(_body(m, b) for b in PALM_BODIES))
         self.foot_bodies = [_body(m, b) for b in FOOT_BODIES]
+        robot = m.body_rootid[m.geom_bodyid] == _body(m, "pelvis")
+        feet = np.isin(m.geom_bodyid, self.foot_bodies)
+        self.illegal_contact_geoms = (robot & ~feet & (m.geom_contype != 0)).astype(np.int32)
         sc = cfg.scene
         slope_tan = np.tan(np.deg2rad(sc.slope_deg)) if sc.terrain == "slope" else 0.0
         self.slope = wp.vec2(1.0, float(slope_tan))
@@ -132,6 +136,8 @@ class ColaEnv:
         self.t_metric_sums, self.t_metrics_done = z(n, K_met.NUM_METRICS), z(n, K_met.NUM_METRICS)
         self.t_terminated, self.t_truncated = z(n, dtype=torch.int32), z(n, dtype=torch.int32)
         self.t_failures = z(n, 3, dtype=torch.int32)
+        self.t_body_contact = z(n, dtype=torch.int32)
+        self.t_illegal_geoms = torch.as_tensor(self.illegal_contact_geoms, device=dev)
         # support body (simulated human)
         s = cfg.support
         self.t_base_gains = f32([s.vel_kp, s.vel_ki, s.vel_kd, s.height_kp, s.height_kd, s.yaw_kp, s.yaw_kd,
@@ -216,8 +222,13 @@ class ColaEnv:
             v["palm_default"], v["obj_pose"], v["obj_vel"], v["goal"], v["applied"], v["ee_goal"], v["last"],
             v["prev"], v["soft_lo"], v["soft_hi"], v["weights"], self.dt, self.slope, self.has_object],
             outputs=[v["air"], v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
+        if tc.body_contact:
+            con = d.contact
+            wp.launch(K_term.flag_body_contacts, d.naconmax, inputs=[d.nacon, con.geom, con.dist, con.worldid,
+                      v["illegal_geoms"]], outputs=[v["body_contact"]])  # fmt: skip
         wp.launch(K_term.check_terminations, n, inputs=[
-            v["base"], v["obj_pose"], v["obj_quat"], self.world.bad, v["step"], self.max_episode_length,
+            v["base"], v["obj_pose"], v["obj_quat"], self.world.bad, v["body_contact"], v["step"],
+            self.max_episode_length,
             tc.min_base_height, float(np.cos(tc.max_tilt)), float(np.cos(tc.max_object_tilt)), tc.max_end_drop,
             self.has_object], outputs=[v["terminated"], v["truncated"], self.world.reset_mask,
             v["failures"]])  # fmt: skip
@@ -269,8 +280,8 @@ class ColaEnv:
     def _step_body(self) -> None:
         v, d = self.wv, self.world.data
         wp.launch(K_act.apply_actions, (self.num_envs, NUM_JOINTS), inputs=[
-            v["actions"], v["base_action"], int(self._use_base_action), self.cfg.action_clip, v["scale"],
-            v["default"]], outputs=[v["last"], v["prev"], d.ctrl])  # fmt: skip
+            v["actions"], v["base_action"], self.cfg.action_clip, v["scale"], v["default"]],
+            outputs=[v["last"], v["prev"], d.ctrl])  # fmt: skip
         self.world.physics()
         self._post_physics()
         self.world.reset_masked(refresh=False)
@@ -282,8 +293,6 @@ class ColaEnv:
         self._begin_episodes()
 
     # -- public API ---------------------------------------------------------------------------------------
-    _use_base_action = False
-
     def reset(self) -> TensorDict:
         """Resets every world (episode counters, commands and histories too); returns the observations."""
         self.world.reset_mask.fill_(1)
@@ -291,11 +300,24 @@ class ColaEnv:
             self._reset_body()
         return self.obs
 
-    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """One policy step for every world; finished worlds are reset inside the same graph."""
-        if actions.shape != (self.num_envs, NUM_JOINTS):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {NUM_JOINTS}), got {tuple(actions.shape)}")
+    def step(self, actions: torch.Tensor, base_actions: torch.Tensor | None = None
+             ) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:  # fmt: skip
+        """One policy step for every world; finished worlds are reset inside the same graph.
+
+        `base_actions` (a frozen base policy's actions, residual stage) are added before clipping; the
+        rsl-rl residual model adds its base itself and passes none.
+        """
+        shape = (self.num_envs, NUM_JOINTS)
+        if actions.shape != shape or (base_actions is not None and base_actions.shape != shape):
+            got = tuple(actions.shape) if actions.shape != shape else tuple(base_actions.shape)
+            raise ValueError(f"actions must have shape {shape}, got {got}")
         self.t_actions.copy_(actions)
+        if base_actions is not None:
+            self.t_base_action.copy_(base_actions)
+            self._base_given = True
+        elif self._base_given:
+            self.t_base_action.zero_()
+            self._base_given = False
         if self._graph is None and self.cfg.capture:
             self._capture()
         self.world.replay(self._graph, self._step_body)

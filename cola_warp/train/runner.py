@@ -59,10 +59,13 @@ class _Checkpointing:
         done = it + 1 - kw["start_it"]
         eta = lg.tot_time / max(done, 1) * (total - it - 1)
         log = {k.split("/")[-1]: float(v) for k, v in self.vec.last_log.items()}
+        log["action_std"] = float(kw["action_std"].mean())
+        log["episode_length"] = statistics.mean(lg.lenbuffer) if len(lg.lenbuffer) else float("nan")
         track = "  ".join(f"{k}={log[k]:.3f}" for k in ("rew_track_lin_vel", "rew_obj_lin_vel", "metric_lin_vel_err",
                           "metric_ang_vel_err", "metric_height_err") if k in log)  # fmt: skip
         print(f"[{self.layout['stage']}] it {it + 1}/{total}  {fps:,.0f} steps/s  collect {kw['collect_time']:.2f}s  "
-              f"learn {kw['learn_time']:.2f}s  reward {reward:.3f}  {track}  eta {eta:.0f}s", flush=True)  # fmt: skip
+              f"learn {kw['learn_time']:.2f}s  reward {reward:.3f}  ep_len {log['episode_length']:.0f}  {track}  "
+              f"std {log['action_std']:.2f}  eta {eta:.0f}s", flush=True)  # fmt: skip
         if self.rrd_every and (it + 1) % self.rrd_every == 0:
             self._log_rollout(it + 1)
         if self.progress_file:
