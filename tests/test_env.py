@@ -180,3 +180,15 @@ def test_base_actions_are_added_before_clipping(leader):
     assert not leader.t_base_action.any()
     with pytest.raises(ValueError, match="actions must have shape"):
         leader.step(a, base_actions=torch.zeros(N, 3))
+
+
+def test_step_keeps_the_previous_observations_intact(leader):
+    """rsl-rl stores the observations an action came from after the next step: that step must not overwrite them."""
+    leader.reset()
+    first, *_ = leader.step(_zero())
+    snapshot = first.clone()
+    second, *_ = leader.step(_zero())
+    for key in snapshot.keys():
+        assert torch.equal(first[key], snapshot[key])
+        assert first[key].data_ptr() != second[key].data_ptr()
+    assert not torch.equal(second["policy"], snapshot["policy"])

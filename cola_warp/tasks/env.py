@@ -6,6 +6,8 @@ commands → observation frames → history rings. Every array is allocated once
 views of the warp arrays (or the other way round), so rsl-rl reads the env's memory directly.
 """
 
+from collections.abc import Callable
+
 import mujoco
 import numpy as np
 import torch
@@ -57,7 +59,7 @@ class ColaEnv:
         self.has_object = int(self.scene.has_object)
         self._layout(m)
         self._allocate()
-        self._graph = None
+        self._graphs: list = [None, None]
         self._base_given = False
         self.world.pre_physics.append(self._launch_support)
         self.world.randomize.append(self._launch_randomize)
@@ -158,7 +160,6 @@ class ColaEnv:
         self.priv_dim = L * K_obs.PRIV_FRAME + K_obs.PRIV_TAIL
         self.t_policy_frame, self.t_priv_frame = z(n, K_obs.POLICY_FRAME), z(n, K_obs.PRIV_FRAME)
         self.t_policy_ring, self.t_priv_ring = z(n, L, K_obs.POLICY_FRAME), z(n, L, K_obs.PRIV_FRAME)
-        self.t_policy, self.t_priv, self.t_critic = z(n, self.policy_dim), z(n, self.priv_dim), z(n, K_obs.CRITIC_DIM)
         self.head = wp.zeros(1, dtype=int, device=self.device)
         # warp views, made once
         self.wv = {k[2:]: w(v) for k, v in vars(self).items() if k.startswith("t_") and isinstance(v, torch.Tensor)}
@@ -173,9 +174,19 @@ class ColaEnv:
                                              strides=(16,), device=self.device)  # fmt: skip
         self.wv["applied_wz"] = wp.array(ptr=self.t_applied.data_ptr() + 8, dtype=float, shape=(n,),
                                          strides=(16,), device=self.device)  # fmt: skip
-        self.obs = TensorDict({"policy": self.t_policy, "critic": self.t_critic}, batch_size=[n], device=dev)
+        # Two observation buffers, written by alternate steps (each its own captured graph): rsl-rl keeps a
+        # reference to the observations an action was computed from and copies them into its storage only
+        # after the next env.step, so the step must not overwrite them in place.
+        self._obs_sets = [self._obs_buffers() for _ in range(2)]
+        self._obs_views = [{k: w(t) for k, t in td.items()} for td in self._obs_sets]
+        self._cur = 0
+
+    def _obs_buffers(self) -> TensorDict:
+        n, dev = self.num_envs, self.torch_device
+        groups = {"policy": self.policy_dim, "critic": K_obs.CRITIC_DIM}
         if self.has_object:
-            self.obs["privileged"] = self.t_priv
+            groups["privileged"] = self.priv_dim
+        return TensorDict({k: torch.zeros(n, d, device=dev) for k, d in groups.items()}, batch_size=[n], device=dev)
 
     def _weights(self) -> list[float]:
         rw = self.cfg.rewards
@@ -243,7 +254,7 @@ class ColaEnv:
         wp.launch(K_met.close_episodes, (self.num_envs, K_met.NUM_METRICS),
                   inputs=[mask, v["step"], 1.0, v["metric_sums"]], outputs=[v["metrics_done"]])  # fmt: skip
 
-    def _begin_episodes(self) -> None:
+    def _begin_episodes(self, out: dict[str, wp.array]) -> None:
         """After the masked reset: commands (resampled for reset worlds), pushes, then observations."""
         cfg, v, d, c = self.cfg, self.wv, self.world.data, self.cfg.commands
         n, mask = self.num_envs, self.world.reset_mask
@@ -254,30 +265,31 @@ class ColaEnv:
         if not self.has_object and cfg.pushes.max_force > 0:
             wp.launch(K_reset.push_hands, n, inputs=[self.rng, cfg.pushes.probability, cfg.pushes.max_force,
                       self.hand_bodies], outputs=[d.xfrc_applied])  # fmt: skip
-        self._observe(mask)
+        self._observe(mask, out)
 
-    def _observe(self, mask: wp.array) -> None:
+    def _observe(self, mask: wp.array, out: dict[str, wp.array]) -> None:
+        """Observation frames → history rings → the observation buffers `out` (one of the two sets)."""
         v, d, n, L = self.wv, self.world.data, self.num_envs, self.cfg.history
         show_goal = int(not self.has_object or self.cfg.mode == "leader")
         wp.launch(K_obs.policy_frame, n, inputs=[d.qpos, d.qvel, v["default"], v["last"]],
                   outputs=[v["policy_frame"]])  # fmt: skip
         wp.launch(K_hist.push_and_read, (n, K_obs.POLICY_FRAME), inputs=[v["policy_frame"], mask, self.head],
-                  outputs=[v["policy_ring"], v["policy"]])  # fmt: skip
+                  outputs=[v["policy_ring"], out["policy"]])  # fmt: skip
         wp.launch(K_obs.command_tail, n, inputs=[v["goal"], v["ee_goal"], show_goal, int(not self.has_object),
-                  L * K_obs.POLICY_FRAME], outputs=[v["policy"]])  # fmt: skip
+                  L * K_obs.POLICY_FRAME], outputs=[out["policy"]])  # fmt: skip
         if self.has_object:
             wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, v["obj_pose"], v["obj_quat"], v["obj_vel"],
                       v["fresh"], wp.vec3(*self.scene.robot_end)],
                       outputs=[v["priv_frame"]])  # fmt: skip
             wp.launch(K_hist.push_and_read, (n, K_obs.PRIV_FRAME), inputs=[v["priv_frame"], mask, self.head],
-                      outputs=[v["priv_ring"], v["priv"]])  # fmt: skip
+                      outputs=[v["priv_ring"], out["privileged"]])  # fmt: skip
             wp.launch(K_obs.privileged_tail, n, inputs=[v["obj_mass"], v["obj_length"], v["applied"],
-                      L * K_obs.PRIV_FRAME], outputs=[v["priv"]])  # fmt: skip
+                      L * K_obs.PRIV_FRAME], outputs=[out["privileged"]])  # fmt: skip
         wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, v["base"], v["foot_pos"], v["air"]],
-                  outputs=[v["critic"]])  # fmt: skip
+                  outputs=[out["critic"]])  # fmt: skip
         wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])
 
-    def _step_body(self) -> None:
+    def _step_body(self, out: dict[str, wp.array]) -> None:
         v, d = self.wv, self.world.data
         wp.launch(K_act.apply_actions, (self.num_envs, NUM_JOINTS), inputs=[
             v["actions"], v["base_action"], self.cfg.action_clip, v["scale"], v["default"]],
@@ -285,19 +297,21 @@ class ColaEnv:
         self.world.physics()
         self._post_physics()
         self.world.reset_masked(refresh=False)
-        self._begin_episodes()
+        self._begin_episodes(out)
 
-    def _reset_body(self) -> None:
+    def _reset_body(self, out: dict[str, wp.array]) -> None:
         self.wv["step"].zero_()
         self.world.reset_masked()
-        self._begin_episodes()
+        self._begin_episodes(out)
 
     # -- public API ---------------------------------------------------------------------------------------
     def reset(self) -> TensorDict:
         """Resets every world (episode counters, commands and histories too); returns the observations."""
         self.world.reset_mask.fill_(1)
+        nxt = 1 - self._cur
         with wp.ScopedDevice(self.device):
-            self._reset_body()
+            self._reset_body(self._obs_views[nxt])
+        self._cur = nxt
         return self.obs
 
     def step(self, actions: torch.Tensor, base_actions: torch.Tensor | None = None
@@ -318,18 +332,33 @@ class ColaEnv:
         elif self._base_given:
             self.t_base_action.zero_()
             self._base_given = False
-        if self._graph is None and self.cfg.capture:
-            self._capture()
-        self.world.replay(self._graph, self._step_body)
+        nxt = 1 - self._cur
+        if self._graphs[nxt] is None and self.cfg.capture:
+            self._graphs[nxt] = self._capture(nxt)
+        views = self._obs_views[nxt]
+        self.world.replay(self._graphs[nxt], lambda: self._step_body(views))
+        self._cur = nxt
         return self.obs, self.t_reward, self.world.reset_mask_t, self.extras()
 
-    def _capture(self) -> None:
-        """Compiles every kernel (a step on saved state), restores that state, then captures the step."""
+    @property
+    def obs(self) -> TensorDict:
+        """The observation groups of the last step (or reset), as device tensors."""
+        return self._obs_sets[self._cur]
+
+    def add_obs_group(self, name: str, view: Callable[[TensorDict], torch.Tensor]) -> None:
+        """Adds a group that is a view of the others (e.g. a shorter history), to both buffer sets."""
+        for td in self._obs_sets:
+            td[name] = view(td)
+
+    def _capture(self, which: int):
+        """Compiles every kernel (a step on saved state), restores that state, then captures the step that
+        writes observation set `which`."""
+        views = self._obs_views[which]
         saved = {k: t.clone() for k, t in vars(self).items() if k.startswith("t_") and isinstance(t, torch.Tensor)}
         world = {k: getattr(self.world, k).clone() for k in ("qpos", "qvel", "ctrl", "xfrc_applied")}
         rng, head = wp.clone(self.rng), wp.clone(self.head)
         with wp.ScopedDevice(self.device):
-            self._step_body()
+            self._step_body(views)
         for k, t in saved.items():
             getattr(self, k).copy_(t)
         for k, t in world.items():
@@ -337,7 +366,7 @@ class ColaEnv:
         wp.copy(self.rng, rng)
         wp.copy(self.head, head)
         self.world.replay(None, self.world.refresh_kinematics)
-        self._graph = self.world.capture(self._step_body)
+        return self.world.capture(lambda: self._step_body(views))
 
     def extras(self) -> dict:
         """time_outs, per-term episode reward rates and the paper's metrics of the episodes that just ended.

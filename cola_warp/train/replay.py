@@ -73,9 +73,9 @@ def replay(onnx_path: str | Path, seconds: float = 1.0, seed: int = 0, device: s
     tail = cfg.history * K_obs.POLICY_FRAME
     rows = []
     for _ in range(int(round(seconds / env.dt))):
-        command = env.t_policy[0, tail:].cpu().numpy()
+        command = env.obs["policy"][0, tail:].cpu().numpy()
         a_native = act(observer(d, last_native, command))
-        a_warp = act(env.t_policy[0].cpu().numpy())
+        a_warp = act(env.obs["policy"][0].cpu().numpy())
         support = env.world.xfrc_applied[0, env.support_body].cpu().numpy() if env.has_object else None
         env.step(torch.as_tensor(a_warp[None], device=env.torch_device))
         last_native = np.clip(a_native, -clip, clip)

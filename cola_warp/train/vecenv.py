@@ -1,4 +1,5 @@
-"""The rsl-rl VecEnv over a ColaEnv: observations are the env's own device tensors (no copies)."""
+"""The rsl-rl VecEnv over a ColaEnv: observations are the env's own device tensors (no copies; the env
+alternates between two buffer sets so the observations rsl-rl stores are never overwritten early)."""
 
 import torch
 from rsl_rl.env import VecEnv
@@ -19,8 +20,8 @@ class ColaVecEnv(VecEnv):
             if teacher_history > env.cfg.history:
                 raise ValueError(f"teacher history {teacher_history} exceeds the env's {env.cfg.history}")
             skip = env.cfg.history - teacher_history
-            env.obs["teacher_policy"] = env.t_policy[:, skip * K_obs.POLICY_FRAME :]
-            env.obs["teacher_privileged"] = env.t_priv[:, skip * K_obs.PRIV_FRAME :]
+            env.add_obs_group("teacher_policy", lambda td: td["policy"][:, skip * K_obs.POLICY_FRAME :])
+            env.add_obs_group("teacher_privileged", lambda td: td["privileged"][:, skip * K_obs.PRIV_FRAME :])
         self.num_envs = env.num_envs
         self.num_actions = NUM_JOINTS
         self.max_episode_length = env.max_episode_length
