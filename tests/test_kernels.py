@@ -578,3 +578,26 @@ def test_derive_state():
     np.testing.assert_allclose(o["obj_vel"][0, 1], 0.0, atol=1e-5)  # same orientation
     np.testing.assert_allclose(o["obj_vel"][1], 0.0)
     np.testing.assert_allclose(o["obj_quat"], [[0, 0, 0, 1]] * n, atol=1e-6)
+
+
+def test_episode_stats():
+    """Means over this step's finished worlds, failure causes as shares; kept when no world finished."""
+    n, nr, nm = 5, 3, 2
+    done = np.array([1, 0, 1, 0, 1], np.int32)
+    rew, met = rand(n, nr), rand(n, nm)
+    fail = np.array([[1, 0, 0], [1, 1, 1], [0, 0, 1], [0, 0, 0], [0, 0, 0]], np.int32)
+    sums, stats = wp.zeros(nr + nm + 4, dtype=float, device=DEV), arr(np.full(nr + nm + 4, 7.0))
+
+    def launch(d):
+        wp.launch(K_met.zero_stats, sums.shape[0], outputs=[sums], device=DEV)
+        wp.launch(K_met.accumulate_stats, n, inputs=[arr(d, wp.int32), arr(rew), arr(met), arr(fail, wp.int32)],
+                  outputs=[sums], device=DEV)  # fmt: skip
+        wp.launch(K_met.finalize_stats, sums.shape[0], inputs=[sums], outputs=[stats], device=DEV)
+
+    launch(done)
+    m = done.astype(bool)
+    ref = np.concatenate([rew[m].mean(0), met[m].mean(0), fail[m].mean(0), [m.sum()]])
+    np.testing.assert_allclose(stats.numpy(), ref, rtol=1e-5)
+    launch(np.zeros(n, np.int32))
+    np.testing.assert_allclose(stats.numpy()[:-1], ref[:-1], rtol=1e-5)  # nothing finished: kept
+    assert stats.numpy()[-1] == 0

@@ -34,3 +34,44 @@ def close_episodes(
         return
     finished[w, k] = sums[w, k] / (wp.float32(wp.max(step_count[w], 1)) * unit)
     sums[w, k] = 0.0
+
+
+@wp.kernel
+def zero_stats(step_sums: wp.array[float]):
+    step_sums[wp.tid()] = 0.0
+
+
+@wp.kernel
+def accumulate_stats(
+    done: wp.array[wp.int32],
+    rewards_done: wp.array2d[float],
+    metrics_done: wp.array2d[float],
+    failures: wp.array2d[wp.int32],
+    step_sums: wp.array[float],
+):
+    """Sums over the worlds that finished this step: reward rates, metrics, failure causes, count."""
+    w = wp.tid()
+    if done[w] == 0:
+        return
+    nr = rewards_done.shape[1]
+    nm = metrics_done.shape[1]
+    for k in range(nr):
+        wp.atomic_add(step_sums, k, rewards_done[w, k])
+    for k in range(nm):
+        wp.atomic_add(step_sums, nr + k, metrics_done[w, k])
+    for k in range(failures.shape[1]):
+        wp.atomic_add(step_sums, nr + nm + k, float(failures[w, k]))
+    wp.atomic_add(step_sums, step_sums.shape[0] - 1, 1.0)
+
+
+@wp.kernel
+def finalize_stats(step_sums: wp.array[float], stats: wp.array[float]):
+    """stats = means over this step's finished episodes (failure causes as shares); kept when none finished.
+    The last entry is the number of episodes that finished this step."""
+    i = wp.tid()
+    last = step_sums.shape[0] - 1
+    count = step_sums[last]
+    if i == last:
+        stats[i] = count
+    elif count > 0.0:
+        stats[i] = step_sums[i] / count

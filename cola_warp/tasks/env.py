@@ -60,6 +60,7 @@ class ColaEnv:
         self._layout(m)
         self._allocate()
         self._graphs: list = [None, None]
+        self._extras = self._make_extras()
         self._base_given = False
         self.world.pre_physics.append(self._launch_support)
         self.world.randomize.append(self._launch_randomize)
@@ -138,6 +139,8 @@ class ColaEnv:
         self.t_metric_sums, self.t_metrics_done = z(n, K_met.NUM_METRICS), z(n, K_met.NUM_METRICS)
         self.t_terminated, self.t_truncated = z(n, dtype=torch.int32), z(n, dtype=torch.int32)
         self.t_failures = z(n, 3, dtype=torch.int32)
+        num_stats = K_rew.NUM_TERMS + K_met.NUM_METRICS + len(FAILURE_NAMES) + 1
+        self.t_step_sums, self.t_stats = z(num_stats), z(num_stats)
         self.t_body_contact = z(n, dtype=torch.int32)
         self.t_illegal_geoms = torch.as_tensor(self.illegal_contact_geoms, device=dev)
         # support body (simulated human)
@@ -253,6 +256,10 @@ class ColaEnv:
                   inputs=[mask, v["step"], self.dt, v["ep_sums"]], outputs=[v["ep_done_sums"]])  # fmt: skip
         wp.launch(K_met.close_episodes, (self.num_envs, K_met.NUM_METRICS),
                   inputs=[mask, v["step"], 1.0, v["metric_sums"]], outputs=[v["metrics_done"]])  # fmt: skip
+        wp.launch(K_met.zero_stats, self.t_step_sums.shape[0], outputs=[v["step_sums"]])
+        wp.launch(K_met.accumulate_stats, self.num_envs, inputs=[mask, v["ep_done_sums"], v["metrics_done"],
+                  v["failures"]], outputs=[v["step_sums"]])  # fmt: skip
+        wp.launch(K_met.finalize_stats, self.t_step_sums.shape[0], inputs=[v["step_sums"]], outputs=[v["stats"]])
 
     def _begin_episodes(self, out: dict[str, wp.array]) -> None:
         """After the masked reset: commands (resampled for reset worlds), pushes, then observations."""
@@ -369,25 +376,21 @@ class ColaEnv:
         return self.world.capture(lambda: self._step_body(views))
 
     def extras(self) -> dict:
-        """time_outs, per-term episode reward rates and the paper's metrics of the episodes that just ended.
+        """time_outs (int32 per world), `episode` statistics and `num_finished`: views made once, no work per step.
 
-        Values are device tensors (no host sync); `episode` entries are means over the finished worlds
-        (NaN when none finished this step).
+        `episode` holds, over the episodes that ended at the latest step where any ended, the mean rate of
+        every reward term (per second), the paper's metrics (means over the episode) and the share of
+        episodes that ended by each failure; `num_finished` counts the episodes that ended this step.
         """
-        done = self.world.reset_mask_t.bool()
-        count = done.sum().clamp(min=1)
+        return self._extras
 
-        def finished_mean(t: torch.Tensor) -> torch.Tensor:
-            return (t * done[:, None]).sum(0) / count
-
-        rew = finished_mean(self.t_ep_done_sums)
-        episode = {f"rew_{name}": rew[i] for i, name in enumerate(self.reward_names) if self.t_weights[i] != 0}
-        if self.has_object:
-            met = finished_mean(self.t_metrics_done)
-            episode.update({f"metric_{name}": met[i] for i, name in enumerate(METRIC_NAMES)})
-        fail = self.t_failures.sum(0)
-        episode.update({f"term_{name}": fail[i] for i, name in enumerate(FAILURE_NAMES)})
-        return {"time_outs": self.t_truncated.bool(), "episode": episode, "num_finished": done.sum()}
+    def _make_extras(self) -> dict:
+        stats, names = self.t_stats, []
+        names += [f"rew_{n}" if self.t_weights[i] != 0 else None for i, n in enumerate(self.reward_names)]
+        names += [f"metric_{n}" if self.has_object else None for n in METRIC_NAMES]
+        names += [f"term_{n}" for n in FAILURE_NAMES]
+        episode = {name: stats[i] for i, name in enumerate(names) if name is not None}
+        return {"time_outs": self.t_truncated, "episode": episode, "num_finished": stats[-1]}
 
     @property
     def observation_dims(self) -> dict[str, int]:

@@ -27,7 +27,8 @@ class ColaVecEnv(VecEnv):
         self.max_episode_length = env.max_episode_length
         self.device = env.torch_device
         self.cfg = env.cfg
-        self.last_log: dict[str, float] = {}
+        self.log = {f"/episode/{k}": v for k, v in env.extras()["episode"].items()}
+        """Views of the env's episode statistics (updated in place by every step, read when rsl-rl logs)."""
 
     @property
     def episode_length_buf(self) -> torch.Tensor:
@@ -43,9 +44,4 @@ class ColaVecEnv(VecEnv):
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         obs, reward, done, extras = self.env.step(actions)
-        log = {}
-        finished = extras["num_finished"]
-        if bool(finished > 0):
-            log = {f"/episode/{k}": v for k, v in extras["episode"].items()}
-            self.last_log = log
-        return obs, reward, done.clone(), {"time_outs": extras["time_outs"], "log": log}
+        return obs, reward, done.clone(), {"time_outs": extras["time_outs"], "log": self.log}
