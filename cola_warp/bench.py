@@ -8,6 +8,7 @@ import argparse
 import json
 import time
 
+import mujoco_warp as mjw
 import torch
 import warp as wp
 
@@ -51,6 +52,32 @@ def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> float
     return num_worlds * steps / (time.perf_counter() - t)
 
 
+def time_breakdown(obj: str | None, num_worlds: int, device: str, steps: int) -> dict[str, float]:
+    """Milliseconds per call of each stage of the env step, each captured as its own graph and replayed."""
+    common = dict(num_envs=num_worlds, device=device)
+    env = ColaEnv(carry_config(obj, **common) if obj else wbc_config(**common))
+    env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
+    world, views = env.world, env._obs_views[0]
+    stages = {
+        "physics step": lambda: mjw.step(world.model, world.data),
+        "support wrench": env._launch_support,
+        "post-physics (state, rewards, terminations, metrics, stats)": env._post_physics,
+        "masked reset (mjw.reset_data + randomization)": lambda: world.reset_masked(refresh=False),
+        "commands + observations + histories": lambda: env._begin_episodes(views),
+    }
+    out = {}
+    for name, fn in stages.items():
+        graph = world.capture(fn)
+        world.replay(graph, fn)
+        _sync(device)
+        t = time.perf_counter()
+        for _ in range(steps):
+            world.replay(graph, fn)
+        _sync(device)
+        out[name] = (time.perf_counter() - t) / steps * 1e3
+    return out
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
@@ -58,6 +85,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--objects", nargs="+", default=["none", *OBJECTS], help="'none' is the G1 alone")
     p.add_argument("--steps", type=int, default=None, help="timed steps (default: 200 on CUDA, 20 on CPU)")
     p.add_argument("--physics-only", action="store_true", help="skip the env measurement")
+    p.add_argument("--breakdown", action="store_true", help="also time each stage of the env step (uncaptured)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     args = p.parse_args(argv)
     wp.config.quiet = True
@@ -72,10 +100,14 @@ def main(argv: list[str] | None = None) -> list[dict]:
             if not args.physics_only:
                 env = time_env(obj, n, args.device, steps)
                 row.update(env_steps_per_s=env, ratio=env * decimation / phys)
+            if args.breakdown:
+                row["breakdown_ms"] = time_breakdown(obj, n, args.device, steps)
             rows.append(row)
             if not args.json:
                 extra = f"  env {row['env_steps_per_s']:>12,.0f}/s  ratio {row['ratio']:.3f}" if "ratio" in row else ""
                 print(f"{name:>10} {n:>7} worlds  physics {phys:>12,.0f}/s{extra}", flush=True)
+                for stage, ms in row.get("breakdown_ms", {}).items():
+                    print(f"{'':>19}{stage:<62} {ms:8.3f} ms", flush=True)
     if args.json:
         print(json.dumps(rows, indent=1))
     return rows
