@@ -1,6 +1,7 @@
 """`python -m cola_warp.viz`: a saved rollout reads back with the expected entities and frames, the web
 viewer answers on its printed URL, bad checkpoints give a one-line error (CPU, small)."""
 
+import json
 import os
 import re
 import socket
@@ -134,8 +135,14 @@ def test_training_checkpoint_runs(tmp_path: Path) -> None:
     runner, _ = build(TrainArgs(stage="wbc", num_envs=1, device="cpu", history=4), None)
     path = tmp_path / "model_0.pt"
     runner.save(str(path))
-    code = main(
-        ["--checkpoint", str(path), "--seconds", "0.04", "--num-worlds", "1", "--save", str(tmp_path / "r.rrd")]
-    )
+    rrd = tmp_path / "r.rrd"
+    code = main(["--checkpoint", str(path), "--seconds", "0.04", "--num-worlds", "1", "--save", str(rrd)])
     assert code == 0
     assert entity_rows(tmp_path / "r.rrd")["/world_0/robot/capsules"] == 3
+    # its ONNX export carries the same layout (history 4) in its metadata and runs as well
+    (tmp_path / "config.json").write_text(json.dumps({"args": {"stage": "wbc", "history": 4}}))
+    from cola_warp.train.export import export_checkpoint
+
+    onnx_path = export_checkpoint(path, tmp_path / "export")[1]
+    code = main(["--checkpoint", str(onnx_path), "--seconds", "0.04", "--num-worlds", "1", "--save", str(rrd)])
+    assert code == 0

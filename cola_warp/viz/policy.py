@@ -1,5 +1,6 @@
 """Policies to roll out: zero actions (hold the default pose), an rsl-rl .pt checkpoint or an exported .onnx."""
 
+import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -61,7 +62,16 @@ def _concat(obs: TensorDict, groups: Sequence[str]) -> torch.Tensor:
 
 
 def checkpoint_layout(path: str | Path) -> dict | None:
-    """The layout (stage, mode, history, observation widths) a cola_warp checkpoint was trained with, if any."""
+    """The layout (stage, mode, history) a cola_warp checkpoint or export was trained with, if it records one."""
+    if Path(path).suffix == ".onnx":
+        try:
+            import onnx
+
+            meta = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
+        except Exception:  # noqa: BLE001 - load_onnx reports unreadable files
+            return None
+        keys = ("stage", "mode", "history")
+        return {k: json.loads(meta[k]) for k in keys} if all(k in meta for k in keys) else None
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception:  # noqa: BLE001 - load_pt reports unreadable files
