@@ -255,17 +255,19 @@ def test_compute_rewards():
     ee[..., 6] = 1.0
     last, prev = rand(n, j), rand(n, j)
     lo, hi = np.full(j, -0.2, np.float32), np.full(j, 0.2, np.float32)
-    weights = rand(17, lo=0.5, hi=1.5)
+    weights = rand(18, lo=0.5, hi=1.5)
+    default = rand(j, lo=-0.3, hi=0.3)
     air0 = np.array([[0.5, 0.3]] * n, np.float32)
     for has_object in (0, 1):
         air = arr(air0)
-        terms, reward = wp.zeros((n, 17), dtype=float, device=DEV), wp.zeros(n, dtype=float, device=DEV)
-        sums = arr(np.ones((n, 17)))
+        terms, reward = wp.zeros((n, 18), dtype=float, device=DEV), wp.zeros(n, dtype=float, device=DEV)
+        sums = arr(np.ones((n, 18)))
         vec3 = lambda x: wp.array(x, dtype=wp.vec3, device=DEV)  # noqa: E731
         wp.launch(K_rew.compute_rewards, n, inputs=[
             arr(qpos), arr(qacc), arr(tau), arr(base), vec3(foot_pos), vec3(foot_vel), vec3(palm_rel),
             vec3(palm_default), vec3(obj_pose), vec3(obj_vel), arr(goal), arr(applied),
-            wp.array(ee, dtype=wp.transform, device=DEV), arr(last), arr(prev), arr(lo), arr(hi), arr(weights),
+            wp.array(ee, dtype=wp.transform, device=DEV), arr(last), arr(prev), arr(default), arr(lo), arr(hi),
+            arr(weights),
             dt, wp.vec2(1.0, 0.0), has_object], outputs=[air, terms, reward, sums], device=DEV)  # fmt: skip
         t = terms.numpy() / (weights * dt)
         yaw = np.zeros(n)  # identity orientation: heading frame = world
@@ -284,6 +286,8 @@ def test_compute_rewards():
         np.testing.assert_allclose(t[:, 8], base[:, 6] ** 2 + base[:, 7] ** 2, atol=1e-6)
         np.testing.assert_allclose(t[:, 9], (foot_vel[:, 0, :2] ** 2).sum(-1), rtol=1e-4)
         np.testing.assert_allclose(t[:, 11], 1.0, rtol=1e-5)
+        pose = ((qpos[:, 7 : 7 + j] - default) ** 2).mean(1)
+        np.testing.assert_allclose(t[:, 17], np.exp(-pose / 0.09), rtol=1e-4)
         np.testing.assert_allclose(air.numpy()[:, 0], 0.0)
         np.testing.assert_allclose(air.numpy()[:, 1], 0.3 + dt, rtol=1e-5)
         if has_object:
@@ -292,7 +296,7 @@ def test_compute_rewards():
             np.testing.assert_allclose(t[:, 15], np.abs(obj_pose[:, 1, 2] - obj_pose[:, 0, 2]), rtol=1e-4)
             np.testing.assert_allclose(t[:, 16], np.linalg.norm(base[:, 11:13], axis=1), rtol=1e-4)
         else:
-            np.testing.assert_array_equal(t[:, 12:], 0.0)
+            np.testing.assert_array_equal(t[:, 12:17], 0.0)
         np.testing.assert_allclose(reward.numpy(), terms.numpy().sum(1), rtol=1e-4, atol=1e-6)
         np.testing.assert_allclose(sums.numpy(), 1.0 + terms.numpy(), rtol=1e-5)
 

@@ -9,7 +9,8 @@ from cola_warp.kernels.common import phi, qpos_quat, terrain_height, yaw_of, yaw
 
 wp.set_module_options({"enable_backward": False})
 
-NUM_TERMS = 17
+NUM_TERMS = 18
+POSE_SIGMA_SQ = 0.09  # (0.3 rad)^2: the default-pose kernel's width
 AIR_TIME_TARGET = 0.4
 CONTACT_HEIGHT = 0.04
 
@@ -31,6 +32,7 @@ def compute_rewards(
     ee_goal: wp.array2d[wp.transform],
     last_action: wp.array2d[float],
     prev_action: wp.array2d[float],
+    default_pose: wp.array[float],
     soft_lo: wp.array[float],
     soft_hi: wp.array[float],
     weights: wp.array[float],
@@ -48,7 +50,7 @@ def compute_rewards(
     v_world = wp.vec3(base[w, 0], base[w, 1], 0.0)
     v_head = wp.quat_rotate_inv(heading, v_world)
     yaw_rate = base[w, 5]
-    val = wp.vector(dtype=float, length=17)
+    val = wp.vector(dtype=float, length=18)
 
     # velocity tracking against the goal (WBC)
     val[0] = wp.exp(-((v_head[0] - goal[w, 0]) ** 2.0 + (v_head[1] - goal[w, 1]) ** 2.0) / 0.25)
@@ -72,6 +74,11 @@ def compute_rewards(
         tau += actuator_force[w, j] * actuator_force[w, j]
         x = qpos[w, 7 + j]
         lim += wp.max(soft_lo[j] - x, 0.0) + wp.max(x - soft_hi[j], 0.0)
+    pose = float(0.0)
+    for j in range(last_action.shape[1]):
+        dq = qpos[w, 7 + j] - default_pose[j]
+        pose += dq * dq
+    val[17] = wp.exp(-pose / (float(last_action.shape[1]) * POSE_SIGMA_SQ))
     val[4] = rate
     val[5] = acc
     val[6] = tau
@@ -114,7 +121,7 @@ def compute_rewards(
         val[16] = wp.length(wp.vec2(base[w, 11], base[w, 12]))
 
     total = float(0.0)
-    for k in range(17):
+    for k in range(18):
         r = val[k] * weights[k] * dt
         if not wp.isfinite(r):
             r = 0.0  # a diverged world (reset this step) must not poison returns or episode sums

@@ -91,6 +91,8 @@ class RewardWeights:
     """Carry: |h_human end - h_robot end|."""
     support_force: float = -0.002
     """Carry: |F_support-object,xy|, N."""
+    default_pose: float = 0.5
+    """exp(-mean((q - q_default)^2) / 0.3^2): stay near the default pose (a humanoid WBC regularizer)."""
 
     @classmethod
     def names(cls) -> list[str]:

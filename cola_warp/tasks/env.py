@@ -234,7 +234,7 @@ class ColaEnv:
         wp.launch(K_rew.compute_rewards, n, inputs=[
             d.qpos, d.qacc, d.actuator_force, v["base"], v["foot_pos"], v["foot_vel"], v["palm_rel"],
             v["palm_default"], v["obj_pose"], v["obj_vel"], v["goal"], v["applied"], v["ee_goal"], v["last"],
-            v["prev"], v["soft_lo"], v["soft_hi"], v["weights"], self.dt, self.slope, self.has_object],
+            v["prev"], v["default"], v["soft_lo"], v["soft_hi"], v["weights"], self.dt, self.slope, self.has_object],
             outputs=[v["air"], v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
         if tc.body_contact:
             con = d.contact
