@@ -264,3 +264,18 @@ def carry_config(object: str = "box", terrain: str = "flat", **overrides) -> Tas
     """Stages 2-3: the closed-loop carry env with the carry command table."""
     overrides.setdefault("commands", CARRY_COMMANDS)
     return TaskConfig(scene=SceneConfig(object=object, terrain=terrain), **overrides)
+
+
+STAGES = ("wbc", "teacher", "student")
+"""Training stages: WBC on the robot alone, teacher and student in the carry env."""
+
+
+def stage_config(stage: str, object: str = "box", terrain: str = "flat", mode: str = "leader",
+                 history: int | None = None, **overrides) -> TaskConfig:  # fmt: skip
+    """The task of a stage; `history` defaults to the stage's (25 for the student, else 10)."""
+    if stage not in STAGES:
+        raise ValueError(f"unknown stage {stage!r}; choose one of {list(STAGES)}")
+    overrides.update(history=history or (25 if stage == "student" else 10), mode=mode)
+    if stage == "wbc":
+        return wbc_config(**overrides)
+    return carry_config(object, terrain, **overrides)

@@ -9,7 +9,6 @@ proprioceptive `policy` group alone (WBC, student) can be replayed: that is what
 """
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -19,9 +18,8 @@ import onnxruntime as ort
 import torch
 
 from cola_warp.kernels import observations as K_obs
-from cola_warp.tasks.config import ResetConfig
+from cola_warp.tasks.config import ResetConfig, stage_config
 from cola_warp.tasks.env import NUM_JOINTS, ColaEnv
-from cola_warp.train.stages import TrainArgs, task_config
 
 
 def read_metadata(path: str | Path) -> dict:
@@ -57,9 +55,8 @@ def replay(onnx_path: str | Path, seconds: float = 1.0, seed: int = 0, device: s
     if meta.get("obs_groups") != ["policy"]:
         raise ValueError(f"{onnx_path} reads {meta.get('obs_groups')}; only proprioceptive policies (WBC, student) "
                          "can be replayed in native MuJoCo")  # fmt: skip
-    args = TrainArgs(stage=meta["stage"], mode=meta["mode"], object=meta["object"], num_envs=1, device=device,
-                     history=meta["history"], seed=seed, base="-")  # fmt: skip
-    cfg = replace(task_config(args), resets=ResetConfig(joint_noise=0.05, randomize_object=False))
+    cfg = stage_config(meta["stage"], meta["object"], "flat", meta["mode"], meta["history"], num_envs=1, device=device,
+                       seed=seed, resets=ResetConfig(joint_noise=0.05, randomize_object=False))  # fmt: skip
     env = ColaEnv(cfg)
     sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     act = lambda x: sess.run(None, {"obs": x[None]})[0][0]  # noqa: E731

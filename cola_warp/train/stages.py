@@ -2,9 +2,8 @@
 
 from dataclasses import dataclass
 
-from cola_warp.tasks.config import TaskConfig, carry_config, wbc_config
+from cola_warp.tasks.config import STAGES, TaskConfig, stage_config
 
-STAGES = ("wbc", "teacher", "student")
 BASELINES = ("none", "vanilla_mlp", "explicit_goal", "transformer")
 """Teacher-stage baselines: vanilla_mlp, explicit_goal; student-stage baseline: transformer."""
 HIDDEN = [512, 256, 128]
@@ -70,10 +69,8 @@ class TrainArgs:
 
 def task_config(a: TrainArgs) -> TaskConfig:
     """The env of a stage: robot alone for WBC, the carry env otherwise."""
-    common = dict(num_envs=a.num_envs, device=a.device, history=a.history_len, seed=a.seed, mode=a.mode)
-    if a.stage == "wbc":
-        return wbc_config(**common)
-    return carry_config(a.object, a.terrain, **common)
+    return stage_config(a.stage, a.object, a.terrain, a.mode, a.history_len, num_envs=a.num_envs, device=a.device,
+                        seed=a.seed)  # fmt: skip
 
 
 def _actor(hidden: list[int]) -> dict:

@@ -8,8 +8,9 @@ import rerun as rr
 import warp as wp
 
 from cola_warp.tasks import ColaEnv
+from cola_warp.tasks.config import STAGES
 from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
-from cola_warp.viz.rollout import APPLICATION_ID, STAGES, make_config, record_rollout
+from cola_warp.viz.rollout import APPLICATION_ID, make_config, record_rollout
 from cola_warp.viz.viewer import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT, open_sink
 
 FLUSH_TIMEOUT = 30.0

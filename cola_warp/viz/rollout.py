@@ -7,28 +7,20 @@ from pathlib import Path
 import rerun as rr
 import torch
 
-from cola_warp.tasks import ColaEnv, TaskConfig, carry_config, wbc_config
+from cola_warp.tasks import ColaEnv, TaskConfig
+from cola_warp.tasks.config import stage_config
 from cola_warp.viz.frames import FrameGatherer
 from cola_warp.viz.policy import Policy, zero_policy
 from cola_warp.viz.rerun_log import SceneLogger
 
-STAGES = ("wbc", "teacher", "student")
 APPLICATION_ID = "cola_warp"
 
 
 def make_config(stage: str = "teacher", obj: str = "box", terrain: str = "flat", mode: str = "leader",
                 num_worlds: int = 2, device: str = "cpu", seed: int = 0,
                 history: int | None = None) -> TaskConfig:  # fmt: skip
-    """The task of a stage: the robot alone for "wbc", the carry env for "teacher" and "student".
-
-    `history` defaults to the stage's training default (25 for the student, else 10)."""
-    if stage not in STAGES:
-        raise ValueError(f"unknown stage {stage!r}; choose one of {list(STAGES)}")
-    history = history or (25 if stage == "student" else 10)
-    if stage == "wbc":
-        return wbc_config(num_envs=num_worlds, device=device, seed=seed, history=history)
-    return carry_config(obj, terrain=terrain, num_envs=num_worlds, device=device, mode=mode, seed=seed,
-                        history=history)  # fmt: skip
+    """The task of a stage (the robot alone for "wbc", the carry env otherwise), sized for viewing."""
+    return stage_config(stage, obj, terrain, mode, history, num_envs=num_worlds, device=device, seed=seed)
 
 
 def record_rollout(env: ColaEnv, policy: Policy | None, seconds: float, world_ids: Sequence[int],
