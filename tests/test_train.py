@@ -131,6 +131,18 @@ def test_baselines_train_and_export(chain, tmp_path):
     _exported_matches_model(latest(tr_run), student, tmp_path / "tr_export")
 
 
+def test_vanilla_mlp_starts_from_the_wbc_weights(chain, tmp_path):
+    from cola_warp.train.models import load_actor_state
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    wbc = str(latest(chain["wbc"]))
+    runner, _ = build(TrainArgs(stage="teacher", num_envs=1, device="cpu", base=wbc, baseline="vanilla_mlp"), None)
+    expected = load_actor_state(wbc)
+    for key, value in runner.alg.get_policy().state_dict().items():
+        torch.testing.assert_close(value, expected[key])
+
+
 def test_baseline_of_another_stage_is_refused(capsys):
     assert main(["wbc", *COMMON, "--baseline", "transformer"]) == 2
     assert "belongs to the student stage" in capsys.readouterr().err

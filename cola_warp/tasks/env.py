@@ -1,6 +1,7 @@
 """The env: task kernels wired around the MJWarp worlds into one captured step graph.
 
-Step order (all on device, one graph launch): actions → [support wrench → physics] × decimation →
+Step order (all on device, one graph launch; two captured graphs alternate so that each step writes the
+other of two observation buffer sets): actions → [support wrench → physics] × decimation →
 derived state → rewards → terminations → metrics → close finished episodes → masked reset →
 commands → observation frames → history rings. Every array is allocated once here; torch tensors are
 views of the warp arrays (or the other way round), so rsl-rl reads the env's memory directly.
@@ -46,6 +47,8 @@ class ColaEnv:
     """Batched env over `cfg.num_envs` worlds. `step(actions)` → (obs TensorDict, reward, done, extras)."""
 
     def __init__(self, cfg: TaskConfig, scene: Scene | None = None):
+        if scene is not None and scene.config != cfg.scene:
+            raise ValueError(f"the scene was built from {scene.config}, the task asks for {cfg.scene}")
         self.cfg = cfg
         self.scene = scene or build_scene(cfg.scene)
         self.world = World(self.scene, WorldConfig(num_worlds=cfg.num_envs, device=cfg.device,

@@ -15,6 +15,7 @@ from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.train import checkpoints as ck
+from cola_warp.train.models import load_actor_state
 from cola_warp.train.stages import TrainArgs, runner_config, task_config
 from cola_warp.train.vecenv import ColaVecEnv
 
@@ -123,19 +124,12 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     if a.stage == "student":
         runner.alg.load(base, {"teacher": True}, True)
     elif a.stage == "teacher" and a.baseline == "vanilla_mlp":
-        runner.alg.actor.load_state_dict(ck_actor(a.base), strict=False)
+        runner.alg.get_policy().load_state_dict(load_actor_state(a.base))  # PPO end-to-end from the WBC weights
     if run_dir:
         Path(run_dir).mkdir(parents=True, exist_ok=True)
         (Path(run_dir) / "config.json").write_text(json.dumps({"args": asdict(a), "runner": cfg, "env": repr(env.cfg)},
                                                               indent=1, default=str))  # fmt: skip
     return runner, env
-
-
-def ck_actor(path: str) -> dict:
-    """A WBC checkpoint's actor weights (vanilla MLP baseline: start from them)."""
-    from cola_warp.train.models import load_actor_state
-
-    return load_actor_state(path)
 
 
 def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None, rrd_every: int = 0,
