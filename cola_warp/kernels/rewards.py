@@ -67,6 +67,7 @@ def compute_rewards(
     acc = float(0.0)
     tau = float(0.0)
     lim = float(0.0)
+    pose = float(0.0)
     for j in range(last_action.shape[1]):
         da = last_action[w, j] - prev_action[w, j]
         rate += da * da
@@ -74,15 +75,12 @@ def compute_rewards(
         tau += actuator_force[w, j] * actuator_force[w, j]
         x = qpos[w, 7 + j]
         lim += wp.max(soft_lo[j] - x, 0.0) + wp.max(x - soft_hi[j], 0.0)
-    pose = float(0.0)
-    for j in range(last_action.shape[1]):
-        dq = qpos[w, 7 + j] - default_pose[j]
-        pose += dq * dq
-    val[17] = wp.exp(-pose / (float(last_action.shape[1]) * POSE_SIGMA_SQ))
+        pose += (x - default_pose[j]) * (x - default_pose[j])
     val[4] = rate
     val[5] = acc
     val[6] = tau
     val[7] = lim
+    val[17] = wp.exp(-pose / (float(last_action.shape[1]) * POSE_SIGMA_SQ))
     val[8] = base[w, 6] * base[w, 6] + base[w, 7] * base[w, 7]
 
     slip = float(0.0)

@@ -172,22 +172,6 @@ class _ExportModule(nn.Module):
         return ["actions"]
 
 
-class _ExportGoal(_ExportModule):
-    """base(proprio with the estimated goal) on the concatenated actor observations."""
-
-    def __init__(self, model: GoalEstimationModel) -> None:
-        super().__init__()
-        self.base_normalizer = copy.deepcopy(model.base.obs_normalizer)
-        self.base_mlp = copy.deepcopy(model.base.mlp)
-        self.obs_normalizer = copy.deepcopy(model.obs_normalizer)
-        self.mlp = copy.deepcopy(model.mlp)
-        self.base_dim, self.command_at, self.input_size = int(model.base.obs_dim), model.command_at, int(model.obs_dim)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        goal = self.mlp(self.obs_normalizer(x))
-        return self.base_mlp(self.base_normalizer(with_goal(x[:, : self.base_dim], goal, self.command_at)))
-
-
 class _ExportTransformer(_ExportModule):
     """mlp(encoder(normalized obs))."""
 
@@ -219,3 +203,15 @@ class _ExportResidual(_ExportModule):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         base = self.base_mlp(self.base_normalizer(x[:, : self.base_dim]))
         return base + self.mlp(self.obs_normalizer(x))
+
+
+class _ExportGoal(_ExportResidual):
+    """base(proprio with the estimated goal) on the concatenated actor observations."""
+
+    def __init__(self, model: GoalEstimationModel) -> None:
+        super().__init__(model)
+        self.command_at = model.command_at
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        goal = self.mlp(self.obs_normalizer(x))
+        return self.base_mlp(self.base_normalizer(with_goal(x[:, : self.base_dim], goal, self.command_at)))
