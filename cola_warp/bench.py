@@ -1,7 +1,9 @@
 """`python -m cola_warp.bench`: raw captured physics vs the full env step, in the same run.
 
 Physics steps/s counts world-steps (worlds x physics steps per second). Env steps/s counts
-world-policy-steps; `ratio` = env steps/s x decimation / physics steps/s of the same scene.
+world-policy-steps; `ratio` = env steps/s x decimation / physics steps/s of the same scene. The raw physics
+robot tips over and lies still, which MJWarp's early-exit solver makes cheap, so the `same states`
+columns also time physics alone from snapshots of the running env: their ratio is the task kernels' cost.
 """
 
 import argparse
@@ -38,9 +40,7 @@ def time_physics(obj: str | None, num_worlds: int, device: str, steps: int) -> f
 
 def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> float:
     """Env-steps/s of the captured env step with zero actions."""
-    common = dict(num_envs=num_worlds, device=device)
-    cfg = carry_config(obj, **common) if obj else wbc_config(**common)
-    env = ColaEnv(cfg)
+    env = _env(obj, num_worlds, device)
     actions = torch.zeros(num_worlds, 29, device=env.torch_device)
     for _ in range(5):
         env.step(actions)
@@ -52,11 +52,52 @@ def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> float
     return num_worlds * steps / (time.perf_counter() - t)
 
 
-def time_breakdown(obj: str | None, num_worlds: int, device: str, steps: int) -> dict[str, float]:
-    """Milliseconds per call of each stage of the env step, each captured as its own graph and replayed."""
+def time_same_states(obj: str | None, num_worlds: int, device: str, steps: int, repeats: int = 4
+                     ) -> tuple[float, float]:  # fmt: skip
+    """(env-steps/s, physics world-steps/s) from the same env states, zero actions.
+
+    MJWarp's solver iterates until every world has converged, so a physics step costs what the worlds are
+    doing: robots lying still are cheap, robots being steadied and reset are not. Here the physics-only
+    graph (the support wrench and `decimation` physics steps, no task kernels) and the full env step both
+    start from the same snapshot of a running env, `repeats` times from successive states, so their
+    ratio is the cost of the task kernels alone."""
+    env = _env(obj, num_worlds, device)
+    actions = torch.zeros(num_worlds, 29, device=env.torch_device)
+    world = env.world
+    physics = world.capture(world.physics)
+    t_env = t_phys = 0.0
+    for _ in range(repeats):
+        for _ in range(steps):
+            env.step(actions)
+        saved = env.snapshot()
+        _sync(device)
+        t = time.perf_counter()
+        for _ in range(steps):
+            world.replay(physics, world.physics)
+        _sync(device)
+        t_phys += time.perf_counter() - t
+        env.restore(saved)
+        _sync(device)
+        t = time.perf_counter()
+        for _ in range(steps):
+            env.step(actions)
+        _sync(device)
+        t_env += time.perf_counter() - t
+    n = num_worlds * steps * repeats
+    return n / t_env, n * world.decimation / t_phys
+
+
+def _env(obj: str | None, num_worlds: int, device: str) -> ColaEnv:
     common = dict(num_envs=num_worlds, device=device)
     env = ColaEnv(carry_config(obj, **common) if obj else wbc_config(**common))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
+    env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
+    return env
+
+
+def time_breakdown(obj: str | None, num_worlds: int, device: str, steps: int) -> dict[str, float]:
+    """Milliseconds per call of each stage of the env step, each captured as its own graph and replayed."""
+    env = _env(obj, num_worlds, device)
     world, views = env.world, env._obs_views[0]
     stages = {
         "physics step": lambda: mjw.step(world.model, world.data),
@@ -88,7 +129,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--breakdown", action="store_true", help="also time each stage of the env step (uncaptured)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     args = p.parse_args(argv)
-    wp.config.quiet = True
+    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     steps = args.steps or (200 if args.device.startswith("cuda") else 20)
     decimation = 4
     rows = []
@@ -100,11 +141,23 @@ def main(argv: list[str] | None = None) -> list[dict]:
             if not args.physics_only:
                 env = time_env(obj, n, args.device, steps)
                 row.update(env_steps_per_s=env, ratio=env * decimation / phys)
+                env_same, phys_same = time_same_states(obj, n, args.device, max(steps // 4, 5))
+                row.update(
+                    same_state_env_steps_per_s=env_same,
+                    same_state_physics_steps_per_s=phys_same,
+                    same_state_ratio=env_same * decimation / phys_same,
+                )
             if args.breakdown:
                 row["breakdown_ms"] = time_breakdown(obj, n, args.device, steps)
             rows.append(row)
             if not args.json:
-                extra = f"  env {row['env_steps_per_s']:>12,.0f}/s  ratio {row['ratio']:.3f}" if "ratio" in row else ""
+                extra = ""
+                if "ratio" in row:
+                    extra = (
+                        f"  env {row['env_steps_per_s']:>10,.0f}/s  ratio {row['ratio']:.3f}  |  same states: "
+                        f"physics {row['same_state_physics_steps_per_s']:>11,.0f}/s  env "
+                        f"{row['same_state_env_steps_per_s']:>10,.0f}/s  ratio {row['same_state_ratio']:.3f}"
+                    )
                 print(f"{name:>10} {n:>7} worlds  physics {phys:>12,.0f}/s{extra}", flush=True)
                 for stage, ms in row.get("breakdown_ms", {}).items():
                     print(f"{'':>19}{stage:<62} {ms:8.3f} ms", flush=True)

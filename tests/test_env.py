@@ -192,3 +192,27 @@ def test_step_keeps_the_previous_observations_intact(leader):
         assert torch.equal(first[key], snapshot[key])
         assert first[key].data_ptr() != second[key].data_ptr()
     assert not torch.equal(second["policy"], snapshot["policy"])
+
+
+def test_snapshot_restore_replays_the_same_steps(leader):
+    """restore(snapshot()) rewinds every world, command, RNG and history: the same steps follow, bit for bit."""
+    leader.reset()
+    torch.manual_seed(1)
+    actions = [0.3 * torch.randn(N, 29) for _ in range(4)]
+    leader.step(actions[0])
+    saved = leader.snapshot()
+
+    def run():
+        out = []
+        for a in actions[1:]:
+            obs, reward, done, _ = leader.step(a)
+            out.append((obs.clone(), reward.clone(), done.clone(), leader.world.qpos.clone()))
+        return out
+
+    first = run()
+    leader.restore(saved)
+    second = run()
+    for (o1, r1, d1, q1), (o2, r2, d2, q2) in zip(first, second, strict=True):
+        for key in o1.keys():
+            assert torch.equal(o1[key], o2[key]), key
+        assert torch.equal(r1, r2) and torch.equal(d1, d2) and torch.equal(q1, q2)

@@ -364,19 +364,39 @@ class ColaEnv:
         """Compiles every kernel (a step on saved state), restores that state, then captures the step that
         writes observation set `which`."""
         views = self._obs_views[which]
-        saved = {k: t.clone() for k, t in vars(self).items() if k.startswith("t_") and isinstance(t, torch.Tensor)}
-        world = {k: getattr(self.world, k).clone() for k in ("qpos", "qvel", "ctrl", "xfrc_applied")}
-        rng, head = wp.clone(self.rng), wp.clone(self.head)
+        saved = self.snapshot()
         with wp.ScopedDevice(self.device):
             self._step_body(views)
-        for k, t in saved.items():
-            getattr(self, k).copy_(t)
-        for k, t in world.items():
-            getattr(self.world, k).copy_(t)
-        wp.copy(self.rng, rng)
-        wp.copy(self.head, head)
-        self.world.replay(None, self.world.refresh_kinematics)
+        self.restore(saved)
         return self.world.capture(lambda: self._step_body(views))
+
+    WORLD_STATE = ("qpos", "qvel", "ctrl", "xfrc_applied", "qacc_warmstart")
+    """The MJWarp Data fields a snapshot keeps (the rest is recomputed by the next physics step)."""
+
+    def snapshot(self) -> dict[str, torch.Tensor]:
+        """Device copies of every task array, the worlds' state, the RNG and the history head."""
+        saved = {k: t.clone() for k, t in vars(self).items() if k.startswith("t_") and isinstance(t, torch.Tensor)}
+        for k in self.WORLD_STATE:
+            saved["world." + k] = wp.to_torch(getattr(self.world.data, k)).clone()
+        saved["rng"], saved["head"] = wp.to_torch(self.rng).clone(), wp.to_torch(self.head).clone()
+        for i, td in enumerate(self._obs_sets):
+            saved[f"obs{i}"] = td.clone()
+        saved["cur"] = torch.tensor(self._cur)
+        return saved
+
+    def restore(self, saved: dict[str, torch.Tensor]) -> None:
+        """Puts a `snapshot` back in place (the captured graphs keep reading the same memory)."""
+        for k, t in saved.items():
+            if k.startswith("t_"):
+                getattr(self, k).copy_(t)
+            elif k.startswith("world."):
+                wp.to_torch(getattr(self.world.data, k[6:])).copy_(t)
+            elif k.startswith("obs"):
+                self._obs_sets[int(k[3:])].update_(t)
+        wp.to_torch(self.rng).copy_(saved["rng"])
+        wp.to_torch(self.head).copy_(saved["head"])
+        self._cur = int(saved["cur"])
+        self.world.replay(None, self.world.refresh_kinematics)
 
     def extras(self) -> dict:
         """time_outs (int32 per world), `episode` statistics and `num_finished`: views made once, no work per step.

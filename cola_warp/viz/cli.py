@@ -43,9 +43,7 @@ def parser() -> argparse.ArgumentParser:
 
 def _quiet_warp() -> None:
     """Silences warp's start-up banner and module-load timings (they would bury the viewer URL)."""
-    wp.config.quiet = True
-    if hasattr(wp, "LOG_WARNING"):
-        wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
+    wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)
 
 
 def _fail(message: str) -> int:
