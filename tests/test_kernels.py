@@ -346,12 +346,32 @@ def test_flag_body_contacts():
 
 
 # -- metrics -----------------------------------------------------------------------------------------------
+def _metric_inputs(n, yaw):
+    qpos = identity_qpos(n, 36)
+    qpos[:, 3:7] = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], 1)
+    return qpos, rand(n, 15), rand(n, 3, 3), rand(n, 4)
+
+
+def test_wbc_metrics_are_command_tracking_errors():
+    n = 4
+    yaw = rand(n, lo=-3, hi=3)
+    qpos, base, obj_pose, goal = _metric_inputs(n, yaw)
+    sums = arr(np.ones((n, 4)))
+    wp.launch(K_met.accumulate_metrics, n, inputs=[arr(qpos), arr(base), wp.array(obj_pose, dtype=wp.vec3, device=DEV),
+              arr(goal), 0], outputs=[sums], device=DEV)  # fmt: skip
+    c, s = np.cos(yaw), np.sin(yaw)  # world velocity into the heading frame
+    v_head = np.stack([c * base[:, 0] + s * base[:, 1], -s * base[:, 0] + c * base[:, 1]], 1)
+    ref = np.stack([np.linalg.norm(v_head - goal[:, :2], axis=1), np.abs(base[:, 5] - goal[:, 2]),
+                    np.abs(qpos[:, 2] - goal[:, 3]), np.zeros(n)], 1)  # fmt: skip
+    np.testing.assert_allclose(sums.numpy(), 1 + ref, rtol=1e-5, atol=1e-6)
+
+
 def test_metrics():
     n = 3
-    base, obj_pose = rand(n, 15), rand(n, 3, 3)
+    qpos, base, obj_pose, goal = _metric_inputs(n, rand(n))
     sums = arr(np.ones((n, 4)))
-    wp.launch(K_met.accumulate_metrics, n, inputs=[arr(base), wp.array(obj_pose, dtype=wp.vec3, device=DEV)],
-              outputs=[sums], device=DEV)  # fmt: skip
+    wp.launch(K_met.accumulate_metrics, n, inputs=[arr(qpos), arr(base), wp.array(obj_pose, dtype=wp.vec3, device=DEV),
+              arr(goal), 1], outputs=[sums], device=DEV)  # fmt: skip
     ref = np.stack([
         np.linalg.norm(base[:, 0:2] - base[:, 13:15], axis=1), np.abs(base[:, 5] - base[:, 10]),
         np.abs(obj_pose[:, 1, 2] - obj_pose[:, 0, 2]), np.linalg.norm(base[:, 11:13], axis=1)], 1)  # fmt: skip

@@ -1,10 +1,14 @@
 """The paper's metrics per world and episode: Lin. Vel., Ang. Vel., Height Err., Avg E.F.
 
-Lin. Vel. = |v_robot - v_human| (horizontal), Ang. Vel. = |w_robot - w_human| (yaw), Height Err. =
+Carry: Lin. Vel. = |v_robot - v_human| (horizontal), Ang. Vel. = |w_robot - w_human| (yaw), Height Err. =
 |h_human end - h_robot end|, Avg E.F. = |F_support-object| (horizontal), each averaged over the episode.
+WBC (no human): the same slots hold the command-tracking errors |v_heading_xy - G_xy|, |w_z - G_wz| and
+|z_pelvis - G_height|; the force slot is zero.
 """
 
 import warp as wp
+
+from cola_warp.kernels.common import qpos_quat, yaw_of, yaw_quat
 
 wp.set_module_options({"enable_backward": False})
 
@@ -12,8 +16,21 @@ NUM_METRICS = 4
 
 
 @wp.kernel
-def accumulate_metrics(base: wp.array2d[float], obj_pose: wp.array2d[wp.vec3], sums: wp.array2d[float]):
+def accumulate_metrics(
+    qpos: wp.array2d[float],
+    base: wp.array2d[float],
+    obj_pose: wp.array2d[wp.vec3],
+    goal: wp.array2d[float],
+    has_object: int,
+    sums: wp.array2d[float],
+):
     w = wp.tid()
+    if has_object == 0:
+        v_head = wp.quat_rotate_inv(yaw_quat(yaw_of(qpos_quat(qpos, w, 3))), wp.vec3(base[w, 0], base[w, 1], 0.0))
+        sums[w, 0] = sums[w, 0] + wp.length(wp.vec2(v_head[0] - goal[w, 0], v_head[1] - goal[w, 1]))
+        sums[w, 1] = sums[w, 1] + wp.abs(base[w, 5] - goal[w, 2])
+        sums[w, 2] = sums[w, 2] + wp.abs(qpos[w, 2] - goal[w, 3])
+        return
     sums[w, 0] = sums[w, 0] + wp.length(wp.vec2(base[w, 0] - base[w, 13], base[w, 1] - base[w, 14]))
     sums[w, 1] = sums[w, 1] + wp.abs(base[w, 5] - base[w, 10])
     sums[w, 2] = sums[w, 2] + wp.abs(obj_pose[w, 1][2] - obj_pose[w, 0][2])

@@ -249,8 +249,8 @@ class ColaEnv:
             tc.min_base_height, float(np.cos(tc.max_tilt)), float(np.cos(tc.max_object_tilt)), tc.max_end_drop,
             self.has_object], outputs=[v["terminated"], v["truncated"], self.world.reset_mask,
             v["failures"]])  # fmt: skip
-        if self.has_object:
-            wp.launch(K_met.accumulate_metrics, n, inputs=[v["base"], v["obj_pose"]], outputs=[v["metric_sums"]])
+        wp.launch(K_met.accumulate_metrics, n, inputs=[d.qpos, v["base"], v["obj_pose"], v["goal"], self.has_object],
+                  outputs=[v["metric_sums"]])  # fmt: skip
         self._close_episodes()
 
     def _close_episodes(self) -> None:
@@ -410,7 +410,7 @@ class ColaEnv:
     def _make_extras(self) -> dict:
         stats, names = self.t_stats, []
         names += [f"rew_{n}" if self.t_weights[i] != 0 else None for i, n in enumerate(self.reward_names)]
-        names += [f"metric_{n}" if self.has_object else None for n in METRIC_NAMES]
+        names += [f"metric_{n}" if self.has_object or n != "interaction_force" else None for n in METRIC_NAMES]
         names += [f"term_{n}" for n in FAILURE_NAMES]
         episode = {name: stats[i] for i, name in enumerate(names) if name is not None}
         return {"time_outs": self.t_truncated, "episode": episode, "num_finished": stats[-1]}
