@@ -62,7 +62,11 @@ def _keyframe_kernel(
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
     ctrl: wp.array2d[float],
+    cvel: wp.array2d[wp.spatial_vector],
+    cdof_dot: wp.array2d[wp.spatial_vector],
 ):
+    """The keyframe pose at rest. cvel and cdof_dot are zeroed too (exact at qvel = 0): MJWarp's equality
+    constraints read them before the step recomputes them, and mjw.reset_data leaves them as they were."""
     w = wp.tid()
     if mask[w] == 0:
         return
@@ -70,8 +74,11 @@ def _keyframe_kernel(
         qpos[w, i] = key_qpos[0, i]
     for i in range(qvel.shape[1]):
         qvel[w, i] = 0.0
+        cdof_dot[w, i] = wp.spatial_vector()
     for i in range(ctrl.shape[1]):
         ctrl[w, i] = key_ctrl[0, i]
+    for i in range(cvel.shape[1]):
+        cvel[w, i] = wp.spatial_vector()
 
 
 @wp.kernel
@@ -148,11 +155,9 @@ class World:
         that (it costs a kinematics pass over all worlds) since the next physics step recomputes them.
         """
         m, d = self.model, self.data
-        wp.launch(_keyframe_kernel, self.num_worlds, inputs=[self.reset_mask, m.key_qpos, m.key_ctrl],
-                  outputs=[d.qpos, d.qvel, d.ctrl], device=self.device)  # fmt: skip
         mjw.reset_data(m, d, self.reset_mask)
         wp.launch(_keyframe_kernel, self.num_worlds, inputs=[self.reset_mask, m.key_qpos, m.key_ctrl],
-                  outputs=[d.qpos, d.qvel, d.ctrl], device=self.device)  # fmt: skip
+                  outputs=[d.qpos, d.qvel, d.ctrl, d.cvel, d.cdof_dot], device=self.device)  # fmt: skip
         for hook in self.randomize:
             hook(self.reset_mask)
         if refresh:

@@ -64,6 +64,22 @@ def test_masked_reset(worlds):
         w.reset(torch.ones(3))
 
 
+def test_masked_reset_without_refresh_zeroes_body_velocities(worlds):
+    """The env step skips the kinematics pass after a reset; the reset world's cvel (which MJWarp's
+    equality constraints read before recomputing it) must still be that of a robot at rest."""
+    w = worlds[True]
+    w.reset()
+    for _ in range(3):
+        w.step()
+    assert torch.any(w.cvel[1] != 0)
+    other = w.cvel[0].clone()
+    w.reset_mask_t.copy_(torch.tensor([0, 1], dtype=torch.int32))
+    w.replay(None, lambda: w.reset_masked(refresh=False))
+    assert torch.all(w.cvel[1] == 0)
+    assert torch.all(wp.to_torch(w.data.cdof_dot)[1] == 0)
+    assert torch.equal(w.cvel[0], other)
+
+
 def test_health_flags_nan(worlds):
     w = worlds[False]
     w.reset()

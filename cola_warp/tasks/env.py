@@ -370,8 +370,10 @@ class ColaEnv:
         self.restore(saved)
         return self.world.capture(lambda: self._step_body(views))
 
-    WORLD_STATE = ("qpos", "qvel", "ctrl", "xfrc_applied", "qacc_warmstart")
-    """The MJWarp Data fields a snapshot keeps (the rest is recomputed by the next physics step)."""
+    WORLD_STATE = ("qpos", "qvel", "ctrl", "xfrc_applied", "qacc_warmstart", "xpos", "xquat", "xipos", "site_xpos",
+                   "geom_xpos", "geom_xmat", "cvel", "cdof_dot")  # fmt: skip
+    """The MJWarp Data fields a snapshot keeps: the state, the solver's warm start, and what is read before
+    the next physics step recomputes it (body poses: support wrench, viewer; cvel, cdof_dot: MJWarp's step)."""
 
     def snapshot(self) -> dict[str, torch.Tensor]:
         """Device copies of every task array, the worlds' state, the RNG and the history head."""
@@ -396,7 +398,6 @@ class ColaEnv:
         wp.to_torch(self.rng).copy_(saved["rng"])
         wp.to_torch(self.head).copy_(saved["head"])
         self._cur = int(saved["cur"])
-        self.world.replay(None, self.world.refresh_kinematics)
 
     def extras(self) -> dict:
         """time_outs (int32 per world), `episode` statistics and `num_finished`: views made once, no work per step.
