@@ -91,14 +91,15 @@ def test_support_wrench():
     th, twz = rand(n, lo=0.5, hi=0.9), rand(n)
     integ, prev, acc = rand(n, 2), rand(n, 2), rand(n, 2)
     yaw_ref = rand(n, lo=-0.3, hi=0.3)
-    comp = rand(n, lo=10, hi=20)
+    support_mass, share, obj_mass = 10.0, 0.5, rand(n, lo=0, hi=20)
+    comp = support_mass + share * obj_mass
     w = {k: arr(v) for k, v in (("integ", integ), ("prev", prev), ("acc", acc))}
     w = {k: wp.array(v.numpy(), dtype=wp.vec2, device=DEV) for k, v in w.items()}
     yaw_w, effort = arr(yaw_ref), wp.zeros(n, dtype=float, device=DEV)
     xfrc = wp.zeros((n, 2), dtype=wp.spatial_vector, device=DEV)
     wp.launch(K_sup.support_wrench, n, inputs=[
-        arr(qpos), arr(qvel), 0, 0, 1, dt, g, arr(gains), wp.vec3(*caps), 0.2, arr(comp),
-        wp.zeros((n, 2), dtype=wp.vec3, device=DEV), 0, arr(np.zeros(n)), 0.5,  # no object moment
+        arr(qpos), arr(qvel), 0, 0, 1, dt, g, arr(gains), wp.vec3(*caps), 0.2, support_mass,
+        wp.zeros((n, 2), dtype=wp.vec3, device=DEV), 0, arr(obj_mass), share,  # object COM at the support: no moment
         wp.array(tv, dtype=wp.vec2, device=DEV), arr(th), arr(twz), w["integ"], w["prev"], w["acc"], yaw_w, effort,
         xfrc], device=DEV)  # fmt: skip
     f, fz, tz, txy, integ_new, a, yaw_new = _support_ref(qpos, qvel, gains, caps, 0.2, comp, tv, th, twz, integ, prev,
@@ -132,7 +133,7 @@ def test_support_level_hold_restores_tilt():
     v2 = lambda: wp.zeros(n, dtype=wp.vec2, device=DEV)  # noqa: E731
     wp.launch(K_sup.support_wrench, n, inputs=[
         arr(qpos), arr(np.zeros((n, 6))), 0, 0, 0, 0.005, 9.81, arr(gains), wp.vec3(100.0, 300.0, 30.0), 0.2,
-        arr(np.zeros(n)), wp.zeros((n, 1), dtype=wp.vec3, device=DEV), 0, arr(np.zeros(n)), 0.5,
+        0.0, wp.zeros((n, 1), dtype=wp.vec3, device=DEV), 0, arr(np.zeros(n)), 0.5,
         v2(), arr(np.full(n, 0.6)), arr(np.zeros(n)), v2(), v2(), v2(),
         wp.zeros(n, dtype=float, device=DEV), wp.zeros(n, dtype=float, device=DEV), xfrc], device=DEV)  # fmt: skip
     out = xfrc.numpy()[:, 0]
@@ -151,12 +152,12 @@ def test_support_carries_its_share_of_the_object_moment():
     v2 = lambda: wp.zeros(n, dtype=wp.vec2, device=DEV)  # noqa: E731
     wp.launch(K_sup.support_wrench, n, inputs=[
         arr(qpos), arr(np.zeros((n, 6))), 0, 0, 0, 0.005, g, arr(gains), wp.vec3(100.0, 300.0, 30.0), 0.2,
-        arr(np.full(n, 10.0)), xipos, 1, arr(np.full(n, mass)), share,
+        10.0, xipos, 1, arr(np.full(n, mass)), share,
         v2(), arr(np.full(n, 0.6)), arr(np.zeros(n)), v2(), v2(), v2(),
         wp.zeros(n, dtype=float, device=DEV), wp.zeros(n, dtype=float, device=DEV), xfrc], device=DEV)  # fmt: skip
     out = xfrc.numpy()[0, 0]
     np.testing.assert_allclose(out[3:6], [0.0, share * mass * g * 1.0, 0.0], atol=1e-4)
-    assert out[2] == pytest.approx(10.0 * g, rel=1e-5)
+    assert out[2] == pytest.approx((10.0 + share * mass) * g, rel=1e-5)
 
 
 # -- commands ----------------------------------------------------------------------------------------------
@@ -484,12 +485,12 @@ def _randomize_object(randomize, mask, n=8, nbody=4, ngeom=7):
     fields = dict(body_mass=f(n, nbody), body_inertia=v3(n, nbody), body_ipos=v3(n, nbody), body_pos=v3(n, nbody),
                   geom_size=v3(n, ngeom), geom_pos=v3(n, ngeom), geom_rbound=f(n, ngeom),
                   geom_aabb=wp.zeros((n, ngeom, 2), dtype=wp.vec3, device=DEV), jnt_pos=v3(n, 8))  # fmt: skip
-    outs = dict(length=f(n), mass=f(n), comp=f(n), gains=f(n, 9), integ=v2(), prev=v2(), acc=v2(),
+    outs = dict(length=f(n), mass=f(n), gains=f(n, 9), integ=v2(), prev=v2(), acc=v2(),
                 yaw=arr(np.ones(n)), effort=arr(np.ones(n)))  # fmt: skip
     base_gains = np.arange(1, 10, dtype=np.float32)
     wp.launch(K_reset.randomize_object, n, inputs=[
         arr(mask, wp.int32), rng, randomize, wp.array(boxes, dtype=float, device=DEV), arr(props), arr(ranges),
-        wp.array(of_world, dtype=int, device=DEV), 2, 1, 1, 40, wp.vec3(0.3, 0.0, 0.6), 10.0, 0.5,
+        wp.array(of_world, dtype=int, device=DEV), 2, 1, 1, 40, wp.vec3(0.3, 0.0, 0.6),
         arr(base_gains), wp.vec2(0.8, 1.2), qpos, *fields.values(), *outs.values()], device=DEV)  # fmt: skip
     return objs, boxes, props, ranges, of_world, qpos.numpy(), {k: v.numpy() for k, v in {**fields, **outs}.items()}
 
@@ -508,7 +509,6 @@ def test_randomize_object():
         assert ranges[o, 0] - 1e-5 <= sm <= ranges[o, 1] + 1e-5
         assert ranges[o, 2] - 1e-5 <= sl <= ranges[o, 3] + 1e-5
         assert r["body_mass"][w, 2] == pytest.approx(r["mass"][w])
-        assert r["comp"][w] == pytest.approx(10.0 + 0.5 * r["mass"][w], rel=1e-5)
         np.testing.assert_allclose(r["body_pos"][w, 2], [-r["length"][w], 0, 0], rtol=1e-5)
         np.testing.assert_allclose(r["body_ipos"][w, 2], [props[o, 1] * sl, props[o, 2], props[o, 3]], rtol=1e-5,
                                    atol=1e-6)  # fmt: skip

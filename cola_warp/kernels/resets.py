@@ -44,8 +44,6 @@ def randomize_object(
     first_joint: int,
     support_qpos: int,
     robot_end: wp.vec3,
-    support_mass: float,
-    load_share: float,
     base_gains: wp.array[float],
     gain_range: wp.vec2,
     qpos: wp.array2d[float],
@@ -60,7 +58,6 @@ def randomize_object(
     jnt_pos: wp.array2d[wp.vec3],
     obj_length: wp.array[float],
     obj_mass: wp.array[float],
-    comp_mass: wp.array[float],
     gains: wp.array2d[float],
     integ: wp.array[wp.vec2],
     prev_vel: wp.array[wp.vec2],
@@ -83,7 +80,6 @@ def randomize_object(
     mass = mass_props[o, 0] * sm
     obj_length[w] = length
     obj_mass[w] = mass
-    comp_mass[w] = support_mass + load_share * mass
     body_mass[w, obj_body] = mass
     body_ipos[w, obj_body] = wp.vec3(mass_props[o, 1] * sl, mass_props[o, 2], mass_props[o, 3])
     body_inertia[w, obj_body] = wp.vec3(mass_props[o, 4] * sm, mass_props[o, 5] * sm * sl * sl,

@@ -30,7 +30,7 @@ def support_wrench(
     gains: wp.array2d[float],
     caps: wp.vec3,
     acc_filter: float,
-    comp_mass: wp.array[float],
+    support_mass: float,
     xipos: wp.array2d[wp.vec3],
     obj_body: int,
     obj_mass: wp.array[float],
@@ -45,8 +45,10 @@ def support_wrench(
     effort: wp.array[float],
     xfrc: wp.array2d[wp.spatial_vector],
 ):
-    """caps = (horizontal force cap, vertical PD cap, yaw torque cap)."""
+    """caps = (horizontal force cap, vertical PD cap, yaw torque cap); the feed-forward weight is that of the
+    support body plus `load_share` of the object's."""
     w = wp.tid()
+    ff_weight = (support_mass + load_share * obj_mass[w]) * gravity
     g = gains[w]
     q = qpos_quat(qpos, w, qpos_adr + 3)
     z = qpos[w, qpos_adr + 2]
@@ -68,7 +70,7 @@ def support_wrench(
 
     # height PD plus feed-forward weight
     fz = wp.clamp(g[H_KP] * (target_height[w] - z) - g[H_KD] * v[2], -caps[1], caps[1])
-    fz = fz + comp_mass[w] * gravity
+    fz = fz + ff_weight
 
     # yaw PD toward the integrated yaw-rate target
     yaw_ref[w] = yaw_ref[w] + target_yaw_rate[w] * dt
@@ -85,4 +87,4 @@ def support_wrench(
     tff = wp.cross(arm, wp.vec3(0.0, 0.0, load_share * obj_mass[w] * gravity))
 
     xfrc[w, body] = wp.spatial_vector(f[0], f[1], fz, txy[0] + tff[0], txy[1] + tff[1], tz)
-    effort[w] = effort[w] + wp.length(f) + wp.abs(fz - comp_mass[w] * gravity)
+    effort[w] = effort[w] + wp.length(f) + wp.abs(fz - ff_weight)

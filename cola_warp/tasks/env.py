@@ -151,7 +151,7 @@ class ColaEnv:
         self.t_base_gains = f32([s.vel_kp, s.vel_ki, s.vel_kd, s.height_kp, s.height_kd, s.yaw_kp, s.yaw_kd,
                                s.level_kp, s.level_kd])  # fmt: skip
         self.t_gains = self.t_base_gains.repeat(n, 1)
-        self.t_comp_mass, self.t_effort, self.t_yaw_ref = z(n), z(n), z(n)
+        self.t_effort, self.t_yaw_ref = z(n), z(n)
         self.t_integ, self.t_prev_vel, self.t_acc = z(n, 2), z(n, 2), z(n, 2)
         self.t_obj_length, self.t_obj_mass = z(n), z(n)
         sc = self.scene
@@ -208,7 +208,7 @@ class ColaEnv:
         wp.launch(K_sup.support_wrench, self.num_envs, inputs=[
             d.qpos, d.qvel, self.support_qpos, self.support_qvel, self.support_body,
             float(self.scene.model.opt.timestep), g, v["gains"], wp.vec3(s.force_cap, s.lift_cap, s.yaw_cap),
-            s.acc_filter, v["comp_mass"], d.xipos, self.obj_body, v["obj_mass"], s.load_share,
+            s.acc_filter, float(self.cfg.scene.support_mass), d.xipos, self.obj_body, v["obj_mass"], s.load_share,
             v["applied_vel"], v["applied_height"], v["applied_wz"], v["integ"], v["prev_vel"], v["acc"],
             v["yaw_ref"], v["effort"], d.xfrc_applied])  # fmt: skip
 
@@ -221,9 +221,9 @@ class ColaEnv:
             wp.launch(K_reset.randomize_object, self.num_envs, inputs=[
                 mask, self.rng, int(cfg.resets.randomize_object), v["boxes"], v["mass_props"], v["obj_ranges"],
                 v["object_of_world"], self.obj_body, self.obj_first_geom, self.obj_first_joint, self.support_qpos,
-                wp.vec3(*self.scene.robot_end), float(cfg.scene.support_mass), sp.load_share, v["base_gains"],
+                wp.vec3(*self.scene.robot_end), v["base_gains"],
                 wp.vec2(*sp.gain_range), d.qpos, m.body_mass, m.body_inertia, m.body_ipos, m.body_pos, m.geom_size,
-                m.geom_pos, m.geom_rbound, m.geom_aabb, m.jnt_pos, v["obj_length"], v["obj_mass"], v["comp_mass"],
+                m.geom_pos, m.geom_rbound, m.geom_aabb, m.jnt_pos, v["obj_length"], v["obj_mass"],
                 v["gains"], v["integ"], v["prev_vel"], v["acc"], v["yaw_ref"], v["effort"]])  # fmt: skip
 
     def _post_physics(self) -> None:
