@@ -9,6 +9,7 @@ columns also time physics alone from snapshots of the running env: their ratio i
 import argparse
 import json
 import time
+from collections.abc import Callable
 
 import mujoco_warp as mjw
 import torch
@@ -20,8 +21,14 @@ from cola_warp.tasks import ColaEnv, carry_config, wbc_config
 from cola_warp.world import World, WorldConfig
 
 
-def _sync(device: str) -> None:
+def _timed(fn: Callable[[], object], calls: int, device: str) -> float:
+    """Seconds for `calls` calls of `fn`, the device synchronized before and after."""
     wp.synchronize_device(device)
+    t = time.perf_counter()
+    for _ in range(calls):
+        fn()
+    wp.synchronize_device(device)
+    return time.perf_counter() - t
 
 
 def time_physics(obj: str | None, num_worlds: int, device: str, steps: int) -> float:
@@ -30,12 +37,7 @@ def time_physics(obj: str | None, num_worlds: int, device: str, steps: int) -> f
     world.reset()
     for _ in range(10):
         world.step()
-    _sync(device)
-    t = time.perf_counter()
-    for _ in range(steps):
-        world.step()
-    _sync(device)
-    return num_worlds * steps / (time.perf_counter() - t)
+    return num_worlds * steps / _timed(world.step, steps, device)
 
 
 def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> float:
@@ -44,12 +46,7 @@ def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> float
     actions = torch.zeros(num_worlds, 29, device=env.torch_device)
     for _ in range(5):
         env.step(actions)
-    _sync(device)
-    t = time.perf_counter()
-    for _ in range(steps):
-        env.step(actions)
-    _sync(device)
-    return num_worlds * steps / (time.perf_counter() - t)
+    return num_worlds * steps / _timed(lambda: env.step(actions), steps, device)
 
 
 def time_same_states(obj: str | None, num_worlds: int, device: str, steps: int, repeats: int = 4
@@ -70,19 +67,9 @@ def time_same_states(obj: str | None, num_worlds: int, device: str, steps: int, 
         for _ in range(steps):
             env.step(actions)
         saved = env.snapshot()
-        _sync(device)
-        t = time.perf_counter()
-        for _ in range(steps):
-            world.replay(physics, world.physics)
-        _sync(device)
-        t_phys += time.perf_counter() - t
+        t_phys += _timed(lambda: world.replay(physics, world.physics), steps, device)
         env.restore(saved)
-        _sync(device)
-        t = time.perf_counter()
-        for _ in range(steps):
-            env.step(actions)
-        _sync(device)
-        t_env += time.perf_counter() - t
+        t_env += _timed(lambda: env.step(actions), steps, device)
     n = num_worlds * steps * repeats
     return n / t_env, n * world.decimation / t_phys
 
@@ -110,12 +97,7 @@ def time_breakdown(obj: str | None, num_worlds: int, device: str, steps: int) ->
     for name, fn in stages.items():
         graph = world.capture(fn)
         world.replay(graph, fn)
-        _sync(device)
-        t = time.perf_counter()
-        for _ in range(steps):
-            world.replay(graph, fn)
-        _sync(device)
-        out[name] = (time.perf_counter() - t) / steps * 1e3
+        out[name] = _timed(lambda g=graph, f=fn: world.replay(g, f), steps, device) / steps * 1e3
     return out
 
 
