@@ -31,22 +31,35 @@ def _timed(fn: Callable[[], object], calls: int, device: str) -> float:
     return time.perf_counter() - t
 
 
-def time_physics(obj: str | None, num_worlds: int, device: str, steps: int) -> float:
-    """World-steps/s of the captured physics step (decimation 1), robot holding the home targets."""
+def _worst_solver_iterations(fn: Callable[[], object], data, calls: int = 20) -> float:
+    """Mean over `calls` calls of the most Newton iterations any world took in the last physics step. On CUDA
+    the solver loop runs until the slowest world has converged, so this number sets its cost."""
+    worst = 0
+    for _ in range(calls):
+        fn()
+        worst += int(data.solver_niter.numpy().max())
+    return worst / calls
+
+
+def time_physics(obj: str | None, num_worlds: int, device: str, steps: int) -> tuple[float, float]:
+    """(world-steps/s, worst solver iterations) of the captured physics step (decimation 1), robot holding the
+    home targets."""
     world = World(build_scene(SceneConfig(object=obj)), WorldConfig(num_worlds=num_worlds, device=device, decimation=1))
     world.reset()
     for _ in range(10):
         world.step()
-    return num_worlds * steps / _timed(world.step, steps, device)
+    rate = num_worlds * steps / _timed(world.step, steps, device)
+    return rate, _worst_solver_iterations(world.step, world.data)
 
 
-def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> float:
-    """Env-steps/s of the captured env step with zero actions."""
+def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> tuple[float, float]:
+    """(env-steps/s, worst solver iterations) of the captured env step with zero actions."""
     env = _env(obj, num_worlds, device)
     actions = torch.zeros(num_worlds, 29, device=env.torch_device)
     for _ in range(5):
         env.step(actions)
-    return num_worlds * steps / _timed(lambda: env.step(actions), steps, device)
+    rate = num_worlds * steps / _timed(lambda: env.step(actions), steps, device)
+    return rate, _worst_solver_iterations(lambda: env.step(actions), env.world.data)
 
 
 def time_same_states(obj: str | None, num_worlds: int, device: str, steps: int, repeats: int = 4
@@ -118,11 +131,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for n in args.num_worlds:
         for name in args.objects:
             obj = None if name == "none" else name
-            phys = time_physics(obj, n, args.device, steps * decimation)
-            row = {"scene": name, "worlds": n, "physics_steps_per_s": phys}
+            phys, phys_iters = time_physics(obj, n, args.device, steps * decimation)
+            row = {"scene": name, "worlds": n, "physics_steps_per_s": phys, "physics_solver_iterations": phys_iters}
             if not args.physics_only:
-                env = time_env(obj, n, args.device, steps)
-                row.update(env_steps_per_s=env, ratio=env * decimation / phys)
+                env, env_iters = time_env(obj, n, args.device, steps)
+                row.update(env_steps_per_s=env, ratio=env * decimation / phys, env_solver_iterations=env_iters)
                 env_same, phys_same = time_same_states(obj, n, args.device, max(steps // 4, 5))
                 row.update(
                     same_state_env_steps_per_s=env_same,
@@ -141,6 +154,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                         f"{row['same_state_env_steps_per_s']:>10,.0f}/s  ratio {row['same_state_ratio']:.3f}"
                     )
                 print(f"{name:>10} {n:>7} worlds  physics {phys:>12,.0f}/s{extra}", flush=True)
+                iters = f"physics {phys_iters:.1f}" + (f", env {row['env_solver_iterations']:.1f}" if extra else "")
+                print(f"{'':>19}worst-world solver iterations per physics step: {iters}", flush=True)
                 for stage, ms in row.get("breakdown_ms", {}).items():
                     print(f"{'':>19}{stage:<62} {ms:8.3f} ms", flush=True)
     if args.json:
