@@ -88,6 +88,7 @@ def time_same_states(obj: str | None, num_worlds: int, device: str, steps: int, 
 
 
 def _env(obj: str | None, num_worlds: int, device: str) -> ColaEnv:
+    """The bench's env, stepped twice so that both alternating step graphs are captured before timing."""
     common = dict(num_envs=num_worlds, device=device)
     env = ColaEnv(carry_config(obj, **common) if obj else wbc_config(**common))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))

@@ -50,7 +50,7 @@ def compute_rewards(
     v_world = wp.vec3(base[w, 0], base[w, 1], 0.0)
     v_head = wp.quat_rotate_inv(heading, v_world)
     yaw_rate = base[w, 5]
-    val = wp.vector(dtype=float, length=18)
+    val = wp.vector(dtype=float, length=NUM_TERMS)
 
     # velocity tracking against the goal (WBC)
     val[0] = wp.exp(-((v_head[0] - goal[w, 0]) ** 2.0 + (v_head[1] - goal[w, 1]) ** 2.0) / 0.25)
@@ -119,7 +119,7 @@ def compute_rewards(
         val[16] = wp.length(wp.vec2(base[w, 11], base[w, 12]))
 
     total = float(0.0)
-    for k in range(18):
+    for k in range(NUM_TERMS):
         r = val[k] * weights[k] * dt
         if not wp.isfinite(r):
             r = 0.0  # a diverged world (reset this step) must not poison returns or episode sums

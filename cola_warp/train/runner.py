@@ -47,13 +47,11 @@ class _Checkpointing:
 
     def _one_line_log(self, original, **kw) -> None:
         lg = self.logger
+        with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl's own multi-line report
+            original(**kw)
         if lg.writer is None:  # not rank 0 of a torchrun job, or no run folder: rsl-rl logs nothing either
-            with contextlib.redirect_stdout(io.StringIO()):
-                original(**kw)
             return
         it, total = kw["it"], kw["total_it"]
-        with contextlib.redirect_stdout(io.StringIO()):
-            original(**kw)
         n = self.cfg["num_steps_per_env"] * self.env.num_envs
         fps = n / (kw["collect_time"] + kw["learn_time"])
         reward = statistics.mean(lg.rewbuffer) if len(lg.rewbuffer) else float("nan")

@@ -7,6 +7,7 @@ import time
 import rerun as rr
 import warp as wp
 
+from cola_warp.assets.objects import OBJECTS
 from cola_warp.tasks import ColaEnv
 from cola_warp.tasks.config import STAGES
 from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
@@ -15,7 +16,7 @@ from cola_warp.viz.viewer import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT, open_sink
 
 FLUSH_TIMEOUT = 30.0
 """Seconds to wait for the logged data to reach its sink (a viewer that went away must not hang the CLI)."""
-OBJECTS = ("box", "rod", "stretcher", "desk", "mixed")
+OBJECT_CHOICES = (*OBJECTS, "mixed")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -24,7 +25,7 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m cola_warp.viz", description=about)
     p.add_argument("--checkpoint", help="rsl-rl .pt or exported .onnx (default: the shipped policy, else zeros)")
     p.add_argument("--stage", choices=STAGES, default="teacher", help="wbc: robot alone; teacher/student: carry")
-    p.add_argument("--object", choices=OBJECTS, default="box", help="carried object (carry stages)")
+    p.add_argument("--object", choices=OBJECT_CHOICES, default="box", help="carried object (carry stages)")
     p.add_argument("--mode", choices=("follower", "leader"), default="leader", help="goal hidden or given")
     p.add_argument("--terrain", choices=("flat", "slope"), default="flat")
     p.add_argument("--num-worlds", type=int, default=2, help="worlds simulated and logged")
