@@ -92,7 +92,7 @@ def test_nan_world_is_reset_and_isolated(scenes):
         assert bad.t_failures[1, 2].item() == 1
         assert not extras["time_outs"].any()
         assert torch.isfinite(bad.world.qpos).all()
-        assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
+        assert all(torch.isfinite(obs[g]).all() for g in obs.keys()) and torch.isfinite(rew).all()
         # world 0 is bit-identical to the reference run without the NaN
         pol, priv, rew_ref, _ = r_ref[k]
         assert torch.equal(obs["policy"][0], pol[0])

@@ -452,17 +452,20 @@ def test_privileged_frame_and_critic():
     np.testing.assert_allclose(f[1, 7:], 0.0)
 
     qvel, base = rand(n, 6 + j), rand(n, 15)
+    base[1, 9:13] = np.nan  # world 1 just reset after diverging: its derived state is stale
+    qpos[:, 0], qpos[:, 2] = [0.4, 1.5], [0.75, 0.8]
     foot = np.zeros((n, 2, 3), np.float32)
     foot[:, 1, 2] = 0.3
     air = rand(n, 2, lo=0, hi=1)
     out = wp.zeros((n, K_obs.CRITIC_DIM), dtype=float, device=DEV)
     wp.launch(K_obs.critic_extras, n, inputs=[arr(qpos), arr(qvel), arr(base), wp.array(foot, dtype=wp.vec3,
-              device=DEV), arr(air)], outputs=[out], device=DEV)  # fmt: skip
+              device=DEV), arr(air), arr(fresh, wp.int32), wp.vec2(1.0, 0.1)], outputs=[out], device=DEV)  # fmt: skip
     o = out.numpy()
     np.testing.assert_allclose(o[:, :3], qvel[:, :3], rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(o[:, 3], base[:, 9])
-    np.testing.assert_allclose(o[:, 4:6], base[:, 11:13] * 0.01, rtol=1e-5)
-    np.testing.assert_allclose(o[:, 6:8], [[1, 0]] * n)
+    np.testing.assert_allclose(o[0, 3], base[0, 9])
+    np.testing.assert_allclose(o[0, 4:6], base[0, 11:13] * 0.01, rtol=1e-5)
+    np.testing.assert_allclose(o[0, 6:8], [1, 0])
+    np.testing.assert_allclose(o[1, 3:8], [0.8 - 0.05, 0, 0, 1, 1], rtol=1e-5)  # fresh: standing reset pose
     np.testing.assert_allclose(o[:, 8:10], air)
 
 

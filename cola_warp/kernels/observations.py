@@ -3,7 +3,7 @@ history rings, and the per-step tails (command, object facts, critic extras) wri
 
 import warp as wp
 
-from cola_warp.kernels.common import qpos_quat, yaw_of, yaw_quat
+from cola_warp.kernels.common import qpos_quat, terrain_height, yaw_of, yaw_quat
 
 wp.set_module_options({"enable_backward": False})
 
@@ -120,16 +120,21 @@ def critic_extras(
     base: wp.array2d[float],
     foot_pos: wp.array2d[wp.vec3],
     air_time: wp.array2d[float],
+    fresh: wp.array[wp.int32],
+    slope: wp.vec2,
     out: wp.array2d[float],
 ):
+    """Just-reset worlds use the reset pose (standing, at rest): their derived state still holds the
+    ended episode's last step, which is NaN for a diverged world."""
     w = wp.tid()
     q = qpos_quat(qpos, w, 3)
     v = wp.quat_rotate_inv(q, wp.vec3(qvel[w, 0], qvel[w, 1], qvel[w, 2]))
+    new = fresh[w] != 0
     for i in range(3):
         out[w, i] = v[i]
-    out[w, 3] = base[w, 9]
-    out[w, 4] = base[w, 11] * 0.01
-    out[w, 5] = base[w, 12] * 0.01
+    out[w, 3] = wp.where(new, qpos[w, 2] - terrain_height(qpos[w, 0], slope[0], slope[1]), base[w, 9])
+    out[w, 4] = wp.where(new, 0.0, base[w, 11] * 0.01)
+    out[w, 5] = wp.where(new, 0.0, base[w, 12] * 0.01)
     for f in range(2):
-        out[w, 6 + f] = wp.where(foot_pos[w, f][2] < 0.04, 1.0, 0.0)
+        out[w, 6 + f] = wp.where(new or foot_pos[w, f][2] < 0.04, 1.0, 0.0)
         out[w, 8 + f] = air_time[w, f]

@@ -295,8 +295,8 @@ class ColaEnv:
                       outputs=[v["priv_ring"], out["privileged"]])  # fmt: skip
             wp.launch(K_obs.privileged_tail, n, inputs=[v["obj_mass"], v["obj_length"], v["applied"],
                       L * K_obs.PRIV_FRAME], outputs=[out["privileged"]])  # fmt: skip
-        wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, v["base"], v["foot_pos"], v["air"]],
-                  outputs=[out["critic"]])  # fmt: skip
+        wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, v["base"], v["foot_pos"], v["air"], v["fresh"],
+                  self.slope], outputs=[out["critic"]])  # fmt: skip
         wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])
 
     def _step_body(self, out: dict[str, wp.array]) -> None:

@@ -32,6 +32,7 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--run-dir", default=None, help="default runs/<stage>")
         s.add_argument("--save-interval", type=int, default=50)
         s.add_argument("--torch-compile", default=None, help="rsl-rl torch_compile_mode")
+        s.add_argument("--no-tf32", dest="tf32", action="store_false", help="full-precision float32 matmuls on CUDA")
         s.add_argument("--rrd-every", type=int, default=0, help="log world 0's rollout to an .rrd every N iterations")
         s.add_argument("--rrd-seconds", type=float, default=4.0, help="length of those rollouts, s")
     r = sub.add_parser("replay", help="sim-to-sim: the exported policy in native MuJoCo vs the MJWarp rollout")
@@ -68,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         a = TrainArgs(stage=args.command, mode=args.mode, object=args.object, terrain=args.terrain,
                       num_envs=args.num_envs, device=args.device, max_iterations=args.max_iterations,
                       history=args.history, seed=args.seed, base=args.base, baseline=args.baseline,
-                      save_interval=args.save_interval, torch_compile=args.torch_compile)  # fmt: skip
+                      save_interval=args.save_interval, torch_compile=args.torch_compile, tf32=args.tf32)  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)

@@ -98,6 +98,8 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     """The env, its VecEnv and the runner of a stage; the previous stage's checkpoint is checked and loaded."""
     torch.manual_seed(a.seed)
     np.random.seed(a.seed)
+    if a.tf32 and a.device.startswith("cuda"):
+        torch.set_float32_matmul_precision("high")
     env = ColaEnv(task_config(a))
     teacher_hist = None
     if a.stage == "student":

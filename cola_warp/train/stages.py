@@ -41,6 +41,8 @@ class TrainArgs:
     """Rollout length per iteration."""
     torch_compile: str | None = None
     """rsl-rl's torch_compile_mode (e.g. "max-autotune-no-cudagraphs"), or None."""
+    tf32: bool = True
+    """On CUDA, float32 matmuls on the TF32 tensor cores (the MLPs need no full-precision products)."""
     teacher_model: str | None = None
     """Student stage: the teacher's model class, read from its checkpoint."""
 
@@ -87,8 +89,10 @@ def runner_config(a: TrainArgs) -> dict:
            "num_mini_batches": 4, "clip_param": 0.2, "gamma": 0.99, "lam": 0.95, "value_loss_coef": 1.0,
            "entropy_coef": 0.005, "max_grad_norm": 1.0, "use_clipped_value_loss": True, "schedule": "adaptive",
            "desired_kl": 0.01}  # fmt: skip
+    # check_for_nan off: the env resets and counts a diverged world itself and returns finite observations
+    # and rewards (tested), so rsl-rl's per-step check would only add four host syncs per env step.
     cfg = {"num_steps_per_env": a.steps_per_env, "save_interval": a.save_interval, "run_name": a.stage,
-           "check_for_nan": True, "torch_compile_mode": a.torch_compile}  # fmt: skip
+           "check_for_nan": False, "torch_compile_mode": a.torch_compile}  # fmt: skip
     if a.stage == "wbc":
         cfg.update(algorithm=ppo, actor=_actor(HIDDEN), critic=critic,
                    obs_groups={"actor": ["policy"], "critic": ["policy", "critic"]})  # fmt: skip
