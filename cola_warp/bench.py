@@ -52,18 +52,16 @@ def time_physics(obj: str | None, num_worlds: int, device: str, steps: int) -> t
     return rate, _worst_solver_iterations(world.step, world.data)
 
 
-def time_env(obj: str | None, num_worlds: int, device: str, steps: int) -> tuple[float, float]:
+def time_env(env: ColaEnv, steps: int) -> tuple[float, float]:
     """(env-steps/s, worst solver iterations) of the captured env step with zero actions."""
-    env = _env(obj, num_worlds, device)
-    actions = torch.zeros(num_worlds, 29, device=env.torch_device)
+    actions = torch.zeros(env.num_envs, 29, device=env.torch_device)
     for _ in range(5):
         env.step(actions)
-    rate = num_worlds * steps / _timed(lambda: env.step(actions), steps, device)
+    rate = env.num_envs * steps / _timed(lambda: env.step(actions), steps, env.device)
     return rate, _worst_solver_iterations(lambda: env.step(actions), env.world.data)
 
 
-def time_same_states(obj: str | None, num_worlds: int, device: str, steps: int, repeats: int = 4
-                     ) -> tuple[float, float]:  # fmt: skip
+def time_same_states(env: ColaEnv, steps: int, repeats: int = 4) -> tuple[float, float]:
     """(env-steps/s, physics world-steps/s) from the same env states, zero actions.
 
     MJWarp's solver iterates until every world has converged, so a physics step costs what the worlds are
@@ -71,9 +69,8 @@ def time_same_states(obj: str | None, num_worlds: int, device: str, steps: int, 
     graph (the support wrench and `decimation` physics steps, no task kernels) and the full env step both
     start from the same snapshot of a running env, `repeats` times from successive states, so their
     ratio is the cost of the task kernels alone."""
-    env = _env(obj, num_worlds, device)
-    actions = torch.zeros(num_worlds, 29, device=env.torch_device)
-    world = env.world
+    actions = torch.zeros(env.num_envs, 29, device=env.torch_device)
+    world, device = env.world, env.device
     physics = world.capture(world.physics)
     t_env = t_phys = 0.0
     for _ in range(repeats):
@@ -83,12 +80,13 @@ def time_same_states(obj: str | None, num_worlds: int, device: str, steps: int, 
         t_phys += _timed(lambda: world.replay(physics, world.physics), steps, device)
         env.restore(saved)
         t_env += _timed(lambda: env.step(actions), steps, device)
-    n = num_worlds * steps * repeats
+    n = env.num_envs * steps * repeats
     return n / t_env, n * world.decimation / t_phys
 
 
 def _env(obj: str | None, num_worlds: int, device: str) -> ColaEnv:
-    """The bench's env, stepped twice so that both alternating step graphs are captured before timing."""
+    """The bench's env (one per scene, shared by the env measurements), stepped twice so that both
+    alternating step graphs are captured before timing."""
     common = dict(num_envs=num_worlds, device=device)
     env = ColaEnv(carry_config(obj, **common) if obj else wbc_config(**common))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
@@ -96,10 +94,9 @@ def _env(obj: str | None, num_worlds: int, device: str) -> ColaEnv:
     return env
 
 
-def time_breakdown(obj: str | None, num_worlds: int, device: str, steps: int) -> dict[str, float]:
+def time_breakdown(env: ColaEnv, steps: int) -> dict[str, float]:
     """Milliseconds per call of each stage of the env step, each captured as its own graph and replayed."""
-    env = _env(obj, num_worlds, device)
-    world, views = env.world, env._obs_views[0]
+    world, views, device = env.world, env._obs_views[0], env.device
     stages = {
         "physics step": lambda: mjw.step(world.model, world.data),
         "support wrench": env._launch_support,
@@ -134,17 +131,18 @@ def main(argv: list[str] | None = None) -> list[dict]:
             obj = None if name == "none" else name
             phys, phys_iters = time_physics(obj, n, args.device, steps * decimation)
             row = {"scene": name, "worlds": n, "physics_steps_per_s": phys, "physics_solver_iterations": phys_iters}
+            env = _env(obj, n, args.device) if not args.physics_only or args.breakdown else None
             if not args.physics_only:
-                env, env_iters = time_env(obj, n, args.device, steps)
-                row.update(env_steps_per_s=env, ratio=env * decimation / phys, env_solver_iterations=env_iters)
-                env_same, phys_same = time_same_states(obj, n, args.device, max(steps // 4, 5))
+                rate, env_iters = time_env(env, steps)
+                row.update(env_steps_per_s=rate, ratio=rate * decimation / phys, env_solver_iterations=env_iters)
+                env_same, phys_same = time_same_states(env, max(steps // 4, 5))
                 row.update(
                     same_state_env_steps_per_s=env_same,
                     same_state_physics_steps_per_s=phys_same,
                     same_state_ratio=env_same * decimation / phys_same,
                 )
             if args.breakdown:
-                row["breakdown_ms"] = time_breakdown(obj, n, args.device, steps)
+                row["breakdown_ms"] = time_breakdown(env, steps)
             rows.append(row)
             if not args.json:
                 extra = ""
