@@ -15,6 +15,7 @@ from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.train import checkpoints as ck
+from cola_warp.train.episodes import DeferredEpisodeBook
 from cola_warp.train.models import load_actor_state
 from cola_warp.train.stages import TrainArgs, runner_config, task_config
 from cola_warp.train.vecenv import ColaVecEnv
@@ -47,6 +48,7 @@ class _Checkpointing:
 
     def _one_line_log(self, original, **kw) -> None:
         lg = self.logger
+        self.episode_book.flush()
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl's own multi-line report
             original(**kw)
         if lg.writer is None:  # not rank 0 of a torchrun job, or no run folder: rsl-rl logs nothing either
@@ -119,6 +121,8 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     runner.progress_file = Path(run_dir) / "progress.jsonl" if run_dir else None
     runner.rrd_every, runner.rrd_seconds = (rrd_every if run_dir else 0), rrd_seconds
     runner.layout = ck.layout(a.stage, a.mode, a.history_len, env.observation_dims, 29)
+    runner.episode_book = DeferredEpisodeBook(runner.logger, cfg["num_steps_per_env"])
+    runner.logger.process_env_step = runner.episode_book.process_env_step
     original = runner.logger.log
     runner.logger.log = lambda **kw: runner._one_line_log(original, **kw)
     if a.stage == "student":
