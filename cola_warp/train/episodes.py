@@ -5,6 +5,9 @@ on every env step (`nonzero` and `.cpu()`), which stalls the CPU until the GPU h
 the policy and the next step are never queued while the env graph runs. Here each step's done flags,
 returns and lengths stay on the device in preallocated rows; `flush` hands them to the logger's buffers
 once per iteration, in the same order (step-major, then world index), before the logger reads them.
+An extras dict that comes back as the same object every step (cola_warp's views, updated in place) is
+kept once, not once per step: the logger averages its entries, so the logged means are the same, and it
+no longer concatenates 24 copies of every statistic each iteration.
 """
 
 import torch
@@ -31,10 +34,9 @@ class DeferredEpisodeBook:
         if intrinsic_rewards is not None:  # RND's extra buffers: rsl-rl's own path
             self._stock(rewards, dones, extras, intrinsic_rewards)
             return
-        if "episode" in extras:
-            lg.ep_extras.append(extras["episode"])
-        elif "log" in extras:
-            lg.ep_extras.append(extras["log"])
+        info = extras.get("episode", extras.get("log"))
+        if info is not None and not (lg.ep_extras and lg.ep_extras[-1] is info):
+            lg.ep_extras.append(info)
         if self.rows == self.done.shape[0]:
             self.flush()
         k = self.rows
