@@ -30,6 +30,7 @@ def test_each_stage_writes_checkpoints_and_logs(chain):
         assert (run / "config.json").exists()
         rows = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
         assert [r["it"] for r in rows] == [1, 2]
+        assert rows[0]["time"] <= rows[1]["time"] and rows[1]["steps_per_s"] > 0
 
 
 def test_resume_continues_iterations(chain, tmp_path):

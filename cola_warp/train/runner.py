@@ -71,8 +71,9 @@ class _Checkpointing:
             self._log_rollout(it + 1)
         if self.progress_file:
             with open(self.progress_file, "a") as f:
-                f.write(json.dumps({"it": it + 1, "steps_per_s": fps, "reward": reward, "collect_s": kw["collect_time"],
-                                    "learn_s": kw["learn_time"], **log}) + "\n")  # fmt: skip
+                row = {"it": it + 1, "time": time.time(), "steps_per_s": fps, "reward": reward,
+                       "collect_s": kw["collect_time"], "learn_s": kw["learn_time"], **log}  # fmt: skip
+                f.write(json.dumps(row) + "\n")
 
     def _log_rollout(self, it: int) -> None:
         """World 0's next seconds under the current deterministic policy, to rollout_<it>.rrd in the run folder.
