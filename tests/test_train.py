@@ -73,6 +73,30 @@ def test_export_includes_the_residual_base(chain, tmp_path):
     assert not torch.allclose(base_only, torch.zeros_like(base_only))
 
 
+def test_teacher_env_serves_the_base_actions(chain):
+    from cola_warp.train.models import BASE_ACTION
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+    from cola_warp.train.vecenv import ColaVecEnv
+
+    runner, env = build(TrainArgs(stage="teacher", num_envs=3, device="cpu", base=str(latest(chain["wbc"]))), None)
+    vec, policy = runner.vec, runner.alg.get_policy().eval()
+    assert BASE_ACTION in runner.alg.storage.observations.keys()  # stored with each transition for the update
+    obs = vec.get_observations()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(4):  # both of the env's buffer sets, twice
+        assert obs["policy"].data_ptr() == env.obs["policy"].data_ptr()  # the env's own tensors, no copies
+        with torch.no_grad():
+            torch.testing.assert_close(obs[BASE_ACTION], policy.base(env.obs))
+            torch.testing.assert_close(policy(obs), policy(env.obs))  # the group only saves the base's work
+        obs = vec.step(0.1 * torch.randn(3, 29, generator=g))[0]
+    unattached = ColaVecEnv(env, base_actions=True)
+    with pytest.raises(RuntimeError, match="attach_base"):
+        unattached.step(torch.zeros(3, 29))
+    with pytest.raises(ValueError, match="base_actions=True"):
+        ColaVecEnv(env).attach_base(policy.base)
+
+
 def test_training_logs_rollouts_to_rrd(tmp_path):
     from rerun.chunk import RrdReader  # noqa: F401 - the viz tests read them back; here: files exist and are non-empty
 

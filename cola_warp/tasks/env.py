@@ -355,6 +355,11 @@ class ColaEnv:
         """The observation groups of the last step (or reset), as device tensors."""
         return self._obs_sets[self._cur]
 
+    @property
+    def obs_buffers(self) -> tuple[TensorDict, TensorDict]:
+        """Both observation buffer sets; steps write them in turn and `obs` is the latest."""
+        return self._obs_sets[0], self._obs_sets[1]
+
     def add_obs_group(self, name: str, view: Callable[[TensorDict], torch.Tensor]) -> None:
         """Adds a group that is a view of the others (e.g. a shorter history), to both buffer sets."""
         for td in self._obs_sets:

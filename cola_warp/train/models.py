@@ -14,6 +14,8 @@ from torch import nn
 
 from cola_warp.kernels.observations import COMMAND_DIM, POLICY_FRAME
 
+BASE_ACTION = "base_action"
+"""Observation group holding the frozen base's actions, when the VecEnv serves them (residual teacher)."""
 GOAL_DIM = 4
 """The lower-body goal command the explicit-goal baseline estimates: vx, vy, wz, height."""
 
@@ -53,8 +55,10 @@ class ResidualMLPModel(MLPModel):
         return self
 
     def _mean(self, obs: TensorDict) -> torch.Tensor:
-        with torch.no_grad():
-            base = self.base(obs)
+        base = obs.get(BASE_ACTION)  # served once per env step and stored with the transition
+        if base is None:
+            with torch.no_grad():
+                base = self.base(obs)
         return base + self.mlp(self.get_latent(obs))
 
     def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False):

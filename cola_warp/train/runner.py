@@ -112,13 +112,18 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
         a = replace(a, teacher_model=base["infos"]["actor_cfg"]["class_name"])
     elif a.stage == "teacher":
         ck.check_layout(torch.load(a.base, map_location="cpu", weights_only=False), {}, a.base, stage_from="wbc")
-    vec = ColaVecEnv(env, teacher_history=teacher_hist)
+    residual = a.stage == "teacher" and a.baseline == "none"
+    vec = ColaVecEnv(env, teacher_history=teacher_hist, base_actions=residual)
     cfg = runner_config(a)
     cls = ColaDistillationRunner if a.stage == "student" else ColaPPORunner
     device = str(env.torch_device)
     with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl prints the full model summaries
         runner = cls(vec, cfg, log_dir=str(run_dir) if run_dir else None, device=device)
+    if device.startswith("cuda"):
+        _fuse_adam(runner.alg)
     runner.vec = vec
+    if residual:
+        vec.attach_base(runner.alg.actor.base)
     runner.progress_file = Path(run_dir) / "progress.jsonl" if run_dir else None
     runner.rrd_every, runner.rrd_seconds = (rrd_every if run_dir else 0), rrd_seconds
     runner.layout = ck.layout(a.stage, a.mode, a.history_len, env.observation_dims, 29)
@@ -135,6 +140,14 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
         (Path(run_dir) / "config.json").write_text(json.dumps({"args": asdict(a), "runner": cfg, "env": repr(env.cfg)},
                                                               indent=1, default=str))  # fmt: skip
     return runner, env
+
+
+def _fuse_adam(alg) -> None:
+    """rsl-rl's Adam as CUDA's fused kernel: the same update in one launch per step instead of a dozen."""
+    opt = alg.optimizer
+    if type(opt) is torch.optim.Adam:
+        params = [p for group in opt.param_groups for p in group["params"]]
+        alg.optimizer = torch.optim.Adam(params, lr=opt.param_groups[0]["lr"], fused=True)
 
 
 def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None, rrd_every: int = 0,

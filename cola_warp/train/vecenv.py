@@ -1,21 +1,35 @@
 """The rsl-rl VecEnv over a ColaEnv: observations are the env's own device tensors (no copies; the env
 alternates between two buffer sets so the observations rsl-rl stores are never overwritten early)."""
 
+from collections.abc import Callable
+
 import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from cola_warp.kernels import observations as K_obs
 from cola_warp.tasks.env import NUM_JOINTS, ColaEnv
+from cola_warp.train.models import BASE_ACTION
 
 
 class ColaVecEnv(VecEnv):
     """Adapts `ColaEnv` to rsl-rl 5.5: TensorDict observations, `time_outs` and `log` extras."""
 
-    def __init__(self, env: ColaEnv, teacher_history: int | None = None):
+    def __init__(self, env: ColaEnv, teacher_history: int | None = None, base_actions: bool = False):
         """`teacher_history`: also expose the teacher's shorter-history views ("teacher_policy",
-        "teacher_privileged": the newest frames of the env's own buffers, no copies) for distillation."""
+        "teacher_privileged": the newest frames of the env's own buffers, no copies) for distillation.
+
+        `base_actions`: also serve a frozen base policy's actions as the group `BASE_ACTION`, computed once
+        per env step (`attach_base` gives the policy). rsl-rl stores every group with the transition, so
+        PPO's update reads them from its storage instead of running the base on every mini-batch of every
+        epoch; the residual model uses the group when it is there."""
         self.env = env
+        self._base: Callable[[TensorDict], torch.Tensor] | None = None
+        self._served: dict[int, TensorDict] = {}
+        if base_actions:
+            for td in env.obs_buffers:  # the env's own tensors plus one action buffer per set
+                group = torch.zeros(env.num_envs, NUM_JOINTS, device=env.torch_device)
+                self._served[id(td)] = TensorDict({**td, BASE_ACTION: group}, batch_size=td.batch_size)
         if teacher_history is not None:
             if teacher_history > env.cfg.history:
                 raise ValueError(f"teacher history {teacher_history} exceeds the env's {env.cfg.history}")
@@ -39,9 +53,26 @@ class ColaVecEnv(VecEnv):
     def episode_length_buf(self, value: torch.Tensor) -> None:
         self.env.t_step.copy_(value)  # in place: the captured graph reads this memory
 
+    def attach_base(self, base: Callable[[TensorDict], torch.Tensor]) -> None:
+        """The frozen policy whose actions fill the `BASE_ACTION` group (needs `base_actions=True`)."""
+        if not self._served:
+            raise ValueError("attach_base needs a ColaVecEnv made with base_actions=True")
+        self._base = base
+
     def get_observations(self) -> TensorDict:
-        return self.env.obs
+        return self._serve(self.env.obs)
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        if self._served and self._base is None:
+            raise RuntimeError("this ColaVecEnv serves base actions: attach_base before stepping")
         obs, reward, done, extras = self.env.step(actions)
-        return obs, reward, done.clone(), {"time_outs": extras["time_outs"], "log": self.log}
+        return self._serve(obs), reward, done.clone(), {"time_outs": extras["time_outs"], "log": self.log}
+
+    def _serve(self, obs: TensorDict) -> TensorDict:
+        if not self._served:
+            return obs
+        served = self._served[id(obs)]
+        if self._base is not None:  # before attach_base only the shapes are read (rsl-rl's set-up)
+            with torch.inference_mode():
+                served[BASE_ACTION].copy_(self._base(obs))
+        return served
