@@ -90,6 +90,11 @@ def test_teacher_env_serves_the_base_actions(chain):
             torch.testing.assert_close(obs[BASE_ACTION], policy.base(env.obs))
             torch.testing.assert_close(policy(obs), policy(env.obs))  # the group only saves the base's work
         obs = vec.step(0.1 * torch.randn(3, 29, generator=g))[0]
+    env.step(torch.zeros(3, 29))  # stepped directly (as the rollout logger does): the group goes stale
+    vec.refresh_base_actions()
+    with torch.no_grad():
+        for td in env.obs_buffers:
+            torch.testing.assert_close(vec._served[id(td)][BASE_ACTION], policy.base(td))
     unattached = ColaVecEnv(env, base_actions=True)
     with pytest.raises(RuntimeError, match="attach_base"):
         unattached.step(torch.zeros(3, 29))

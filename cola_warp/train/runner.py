@@ -86,6 +86,7 @@ class _Checkpointing:
         path = Path(self.logger.log_dir) / f"rollout_{it}.rrd"
         with torch.inference_mode():
             save_rollout_rrd(self.vec.env, policy, path, seconds=self.rrd_seconds, world_ids=(0,), reset=False)
+        self.vec.refresh_base_actions()  # the env stepped past the observations rsl-rl holds
 
 
 class ColaPPORunner(_Checkpointing, OnPolicyRunner):

@@ -59,6 +59,11 @@ class ColaVecEnv(VecEnv):
             raise ValueError("attach_base needs a ColaVecEnv made with base_actions=True")
         self._base = base
 
+    def refresh_base_actions(self) -> None:
+        """Recomputes the served base actions of both buffer sets, after the env was stepped directly."""
+        for td in self.env.obs_buffers if self._served else ():
+            self._serve(td)
+
     def get_observations(self) -> TensorDict:
         return self._serve(self.env.obs)
 
