@@ -27,7 +27,9 @@ class ColaVecEnv(VecEnv):
         self._base: Callable[[TensorDict], torch.Tensor] | None = None
         self._served: dict[int, TensorDict] = {}
         if base_actions:
-            for td in env.obs_buffers:  # the env's own tensors plus one action buffer per set
+            # the env's own tensors plus one action buffer per set, kept out of the env's sets: code that
+            # steps the env directly (the rollout logger) must not read base actions gone stale
+            for td in env.obs_buffers:
                 group = torch.zeros(env.num_envs, NUM_JOINTS, device=env.torch_device)
                 self._served[id(td)] = TensorDict({**td, BASE_ACTION: group}, batch_size=td.batch_size)
         if teacher_history is not None:
@@ -61,8 +63,9 @@ class ColaVecEnv(VecEnv):
 
     def refresh_base_actions(self) -> None:
         """Recomputes the served base actions of both buffer sets, after the env was stepped directly."""
-        for td in self.env.obs_buffers if self._served else ():
-            self._serve(td)
+        if self._served:
+            for td in self.env.obs_buffers:
+                self._serve(td)
 
     def get_observations(self) -> TensorDict:
         return self._serve(self.env.obs)
