@@ -10,6 +10,7 @@ import argparse
 import json
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import mujoco_warp as mjw
 import torch
@@ -41,10 +42,10 @@ def _worst_solver_iterations(fn: Callable[[], object], data, calls: int = 20) ->
     return worst / calls
 
 
-def time_physics(obj: str | None, num_worlds: int, device: str, steps: int) -> tuple[float, float]:
+def time_physics(scene: SceneConfig, num_worlds: int, device: str, steps: int) -> tuple[float, float]:
     """(world-steps/s, worst solver iterations) of the captured physics step (decimation 1), robot holding the
-    home targets."""
-    world = World(build_scene(SceneConfig(object=obj)), WorldConfig(num_worlds=num_worlds, device=device, decimation=1))
+    keyframe targets."""
+    world = World(build_scene(scene), WorldConfig(num_worlds=num_worlds, device=device, decimation=1))
     world.reset()
     for _ in range(10):
         world.step()
@@ -84,11 +85,11 @@ def time_same_states(env: ColaEnv, steps: int, repeats: int = 4) -> tuple[float,
     return n / t_env, n * world.decimation / t_phys
 
 
-def _env(obj: str | None, num_worlds: int, device: str) -> ColaEnv:
+def _env(scene: SceneConfig, num_worlds: int, device: str) -> ColaEnv:
     """The bench's env (one per scene, shared by the env measurements), stepped twice so that both
     alternating step graphs are captured before timing."""
     common = dict(num_envs=num_worlds, device=device)
-    env = ColaEnv(carry_config(obj, **common) if obj else wbc_config(**common))
+    env = ColaEnv(replace(carry_config(scene.object, **common), scene=scene) if scene.object else wbc_config(**common))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
     return env
@@ -121,17 +122,22 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--physics-only", action="store_true", help="skip the env measurement")
     p.add_argument("--breakdown", action="store_true", help="also time each stage of the env step (uncaptured)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.add_argument("--compare-object-collision", action="store_true",
+                   help="also time each carry scene with the object colliding with the floor only")  # fmt: skip
     args = p.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     steps = args.steps or (200 if args.device.startswith("cuda") else 20)
     decimation = 4
     rows = []
     for n in args.num_worlds:
-        for name in args.objects:
-            obj = None if name == "none" else name
-            phys, phys_iters = time_physics(obj, n, args.device, steps * decimation)
+        scenes = [(name, SceneConfig(object=None if name == "none" else name)) for name in args.objects]
+        if args.compare_object_collision:
+            scenes += [(f"{name}/floor-only", SceneConfig(object=name, object_meets_robot=False))
+                       for name in args.objects if name != "none"]  # fmt: skip
+        for name, scene in scenes:
+            phys, phys_iters = time_physics(scene, n, args.device, steps * decimation)
             row = {"scene": name, "worlds": n, "physics_steps_per_s": phys, "physics_solver_iterations": phys_iters}
-            env = _env(obj, n, args.device) if not args.physics_only or args.breakdown else None
+            env = _env(scene, n, args.device) if not args.physics_only or args.breakdown else None
             if not args.physics_only:
                 rate, env_iters = time_env(env, steps)
                 row.update(env_steps_per_s=rate, ratio=rate * decimation / phys, env_solver_iterations=env_iters)
@@ -152,7 +158,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                         f"physics {row['same_state_physics_steps_per_s']:>11,.0f}/s  env "
                         f"{row['same_state_env_steps_per_s']:>10,.0f}/s  ratio {row['same_state_ratio']:.3f}"
                     )
-                print(f"{name:>10} {n:>7} worlds  physics {phys:>12,.0f}/s{extra}", flush=True)
+                print(f"{name:>16} {n:>7} worlds  physics {phys:>12,.0f}/s{extra}", flush=True)
                 iters = f"physics {phys_iters:.1f}" + (f", env {row['env_solver_iterations']:.1f}" if extra else "")
                 print(f"{'':>19}worst-world solver iterations per physics step: {iters}", flush=True)
                 for stage, ms in row.get("breakdown_ms", {}).items():

@@ -126,6 +126,7 @@ class World:
             self.reset_mask = wp.zeros(n, dtype=wp.int32)
             self.bad = wp.zeros(n, dtype=wp.int32)
         self.pre_physics: list[Callable[[], None]] = []
+        self.post_physics: list[Callable[[], None]] = []
         self.randomize: list[RandomizeHook] = []
         self._step_graph = self._reset_graph = None
         d = self.data
@@ -140,11 +141,14 @@ class World:
 
     # -- kernels in order (uncaptured bodies, reused inside every graph) --------------------------------
     def physics(self) -> None:
-        """`decimation` physics steps, each after the registered pre-physics launches (e.g. support forces)."""
+        """`decimation` physics steps, each between the registered pre- and post-physics launches (e.g. the support
+        wrench before, the force it put on the object after)."""
         for _ in range(self.decimation):
             for launch in self.pre_physics:
                 launch()
             mjw.step(self.model, self.data)
+            for launch in self.post_physics:
+                launch()
         wp.launch(_health_kernel, self.num_worlds, inputs=[self.data.qpos, self.data.qvel, self.data.overflow,
                   int(SERIOUS_OVERFLOW), self.cfg.max_speed], outputs=[self.bad], device=self.device)  # fmt: skip
 

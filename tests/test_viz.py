@@ -16,7 +16,8 @@ import pytest
 import torch
 from rerun.chunk import RrdReader
 
-from cola_warp.viz import main, save_rollout_rrd
+from cola_warp.viz.cli import main
+from cola_warp.viz.rollout import save_rollout_rrd
 from cola_warp.viz.geometry import mat_to_quat_xyzw
 
 SECONDS, DT = 0.2, 0.02

@@ -4,7 +4,10 @@
   Unitree's G1 model (BSD-3-Clause, Unitree Robotics; via MuJoCo Menagerie and mjlab, Apache-2.0).
   Actuators: position servos from each motor's reflected inertia (10 Hz, damping ratio 2):
   kp = armature (2 pi 10)^2, kd = 4 armature (2 pi 10); 4-bar joints (waist pitch/roll, ankles) use
-  twice the 5020's armature, gains and effort. Home keyframe: the standing, arms-forward pose.
+  twice the 5020's armature, gains and effort. Keyframes: "carry" (the task's default and reset pose, as in
+  the public COLA release: arms forward, elbows straight, wrists rolled so the palms face each other, knees
+  bent, feet on the ground) and "home" (the reference's standing pose). Sites left/right_grasp sit at the
+  rubber hand's origin, the release's palm point.
 -->
 <mujoco model="g1_29dof">
   <compiler angle="radian" autolimits="true" />
@@ -135,6 +138,7 @@
                           <inertial pos="0.0708244 0.000191745 0.00161742" quat="0.510571 0.526295 0.468078 0.493188" mass="0.254576" diaginertia="0.000646113 0.000559993 0.000147566" />
                           <joint name="left_wrist_yaw_joint" axis="0 0 1" range="-1.61443 1.61443" armature="0.00425" class="g1" />
                           <site name="left_palm" pos="0.08 0 0" size="0.01" />
+                          <site name="left_grasp" pos="0.0415 0.003 0" size="0.01" />
                           <geom name="left_hand_collision" class="collision" size="0.035" fromto="0.07 0 0 0.15 -0.02 0" />
                         </body>
                       </body>
@@ -168,6 +172,7 @@
                           <inertial pos="0.0708244 -0.000191745 0.00161742" quat="0.493188 0.468078 0.526295 0.510571" mass="0.254576" diaginertia="0.000646113 0.000559993 0.000147566" />
                           <joint name="right_wrist_yaw_joint" axis="0 0 1" range="-1.61443 1.61443" armature="0.00425" class="g1" />
                           <site name="right_palm" pos="0.08 0 0" size="0.01" />
+                          <site name="right_grasp" pos="0.0415 -0.003 0" size="0.01" />
                           <geom name="right_hand_collision" class="collision" size="0.035" fromto="0.07 0 0 0.15 0.02 0" />
                         </body>
                       </body>
@@ -226,6 +231,7 @@
     <subtreeangmom name="root_angmom" body="pelvis" />
   </sensor>
   <keyframe>
+    <key name="carry" qpos="0 0 0.7775 1 0 0 0 -0.2 0 0 0.42 -0.23 0 -0.2 0 0 0.42 -0.23 0 0 0 0 0 0 0 0 -1.5707963 0 0 0 0 0 0 1.5707963 0 0" ctrl="-0.2 0 0 0.42 -0.23 0 -0.2 0 0 0.42 -0.23 0 0 0 0 0 0 0 0 -1.5707963 0 0 0 0 0 0 1.5707963 0 0" />
     <key name="home" qpos="0 0 0.7837 1 0 0 0 -0.1 0 0 0.3 -0.2 0 -0.1 0 0 0.3 -0.2 0 0 0 0 0.2 0.2 0 1.28 0 0 0 0.2 -0.2 0 1.28 0 0 0" ctrl="-0.1 0 0 0.3 -0.2 0 -0.1 0 0 0.3 -0.2 0 0 0 0 0.2 0.2 0 1.28 0 0 0 0.2 -0.2 0 1.28 0 0 0" />
   </keyframe>
 </mujoco>

@@ -1,7 +1,7 @@
 """Carried objects: geometry, mass, the two ends and the randomization ranges.
 
 Every object is up to `MAX_BOXES` boxes in its own frame: the origin is the robot-held end (midway
-between the palms), +x points from the robot towards the human, z up; the human end is at
+between the palms' grasp points), +x points from the robot towards the human, z up; the human end is at
 (length, 0, 0), where the support body holds it. All objects share one box layout so that one
 MJWarp model can carry a different object (and size) in every world: per-world geometry is written
 into the batched `geom_size` / `geom_pos` fields at reset.
@@ -13,8 +13,10 @@ import numpy as np
 
 MAX_BOXES = 5
 """Boxes per object; unused slots are shrunk to a point at the origin."""
-CLEARANCE = 0.1
-"""How far ahead of the palms the object's body starts (palm handles bridge the gap), m."""
+OVERHANG = 0.08
+"""How far the box, stretcher poles and desk reach past each grasp point along the object, m."""
+PALM_GAP = 0.025
+"""How far inside the grasp points the sides of what the palms squeeze lie (the rubber hands' thickness), m."""
 
 
 @dataclass(frozen=True)
@@ -26,11 +28,9 @@ class ObjectSpec:
     mass: float
     """Default total mass, kg."""
     length: float
-    """Distance from the robot end to the human end along +x, m."""
-    width: float
-    """Extent along y, m."""
-    thickness: float
-    """Bar or board thickness, m (the desk adds legs below its top)."""
+    """Distance from the robot's grasp to the human's along +x, m."""
+    height: float
+    """Extent along z of the box, of the desk's legs; bar or pole thickness otherwise, m."""
     mass_range: tuple[float, float]
     """Multiplicative range of the per-world mass at reset."""
     size_range: tuple[float, float]
@@ -39,27 +39,27 @@ class ObjectSpec:
     """Display colour."""
 
     def boxes(self, grip: float) -> np.ndarray:
-        """(MAX_BOXES, 7) rows of half-size xyz, centre xyz and a stretch flag (1: scales with length)."""
-        length, t, g = self.length, self.thickness, grip
-        c = CLEARANCE  # the object body starts this far ahead of the palms, clear of the hips
-        body = (length - c) / 2
-        stubs = [(c / 2, t / 2, t / 2, c / 2, s * g, 0, 0) for s in (1, -1)]  # palm handles
+        """(MAX_BOXES, 7) rows of half-size xyz, centre xyz and a stretch flag (1: scales with length).
+
+        `grip` is half the distance between the palms' grasp points: the palms face each other there, so
+        the box and the desk top are squeezed at their sides, the rod by a cross-bar and the stretcher by
+        its poles, each ending at the grasp points."""
+        length, h, g, o = self.length, self.height, grip, OVERHANG
+        half = length / 2
         if self.name == "rod":
-            rows = [(body, t / 2, t / 2, c + body, 0, 0, 1), (t / 2, g, t / 2, c, 0, 0, 0), *stubs]
+            rows = [(half, h / 2, h / 2, half, 0, 0, 1), (h / 2, g, h / 2, 0, 0, 0, 0)]
         elif self.name == "box":
-            rows = [(body, self.width / 2, t / 2, c + body, 0, -t / 2 + 0.05, 1), *stubs]
+            rows = [(half + o, g - PALM_GAP, h / 2, half, 0, 0, 1)]
         elif self.name == "stretcher":
-            rows = [
-                (length / 2, t / 2, t / 2, length / 2, g, 0, 1),
-                (length / 2, t / 2, t / 2, length / 2, -g, 0, 1),
-                (length / 2 - 0.15, g, 0.005, length / 2, 0, 0, 1),
-            ]
+            pole = 0.02
+            rows = [(half + o, pole, pole, half, s * g, 0, 1) for s in (1, -1)]
+            rows.append((half - 0.25, g, 0.005, half, 0, 0, 1))  # the canvas between the poles
         elif self.name == "desk":
-            leg = 0.35
-            rows = [(body, self.width / 2, t / 2, c + body, 0, 0, 1)]
-            for x in (c + 0.06, length - 0.06):
-                for y in (self.width / 2 - 0.04, -self.width / 2 + 0.04):
-                    rows.append((0.02, 0.02, leg / 2, x, y, -t / 2 - leg / 2, 0))
+            top, width, under = 0.03, 0.25, 0.04  # the top lies just under the palms, which hold its edges
+            rows = [(half + o, width, top / 2, half, 0, -under - top / 2, 1)]
+            for x in (-o + 0.03, length + o - 0.03):
+                for y in (width - 0.03, -width + 0.03):
+                    rows.append((0.02, 0.02, h / 2, x, y, -under - top - h / 2, 0))
         else:
             raise ValueError(f"no box layout for object {self.name!r}")
         out = np.zeros((MAX_BOXES, 7))
@@ -82,10 +82,10 @@ class ObjectSpec:
 
 
 OBJECTS: dict[str, ObjectSpec] = {
-    "rod": ObjectSpec("rod", 3.0, 1.6, 0.04, 0.04, (0.7, 1.3), (0.85, 1.15), (0.6, 0.6, 0.65, 1.0)),
-    "box": ObjectSpec("box", 8.0, 0.6, 0.5, 0.3, (0.75, 1.25), (0.85, 1.15), (0.8, 0.55, 0.25, 1.0)),
-    "stretcher": ObjectSpec("stretcher", 11.0, 1.9, 0.5, 0.04, (0.8, 1.2), (0.9, 1.1), (0.2, 0.4, 0.7, 1.0)),
-    "desk": ObjectSpec("desk", 10.0, 1.2, 0.6, 0.03, (0.8, 1.2), (0.85, 1.15), (0.55, 0.35, 0.2, 1.0)),
+    "rod": ObjectSpec("rod", 3.0, 1.6, 0.04, (0.7, 1.3), (0.85, 1.15), (0.6, 0.6, 0.65, 1.0)),
+    "box": ObjectSpec("box", 8.0, 0.6, 0.3, (0.75, 1.25), (0.85, 1.15), (0.8, 0.55, 0.25, 1.0)),
+    "stretcher": ObjectSpec("stretcher", 11.0, 1.9, 0.04, (0.8, 1.2), (0.9, 1.1), (0.2, 0.4, 0.7, 1.0)),
+    "desk": ObjectSpec("desk", 10.0, 1.2, 0.35, (0.8, 1.2), (0.85, 1.15), (0.55, 0.35, 0.2, 1.0)),
 }
 """The four objects of the paper (rod 3 kg, box 8 kg, stretcher 11 kg, desk)."""
 

@@ -1,9 +1,12 @@
 """MjSpec scene builder: G1 + carried object + support body (the simulated human) + terrain.
 
-The support body is a top-level free body standing in for the human at the object's far end. The
-object hangs from it by a 6-DoF joint (3 slides + 3 hinges) with stiffness, damping, friction and
-limits, and is welded to both palms at the reset pose (the G1 has no fingers: the welds are the
-grasp). Nothing of the object or the support body collides with the robot.
+The robot starts in its "carry" keyframe (the public COLA release's pose: arms forward, palms facing each
+other in front of the pelvis). The support body is a top-level free body standing in for the human's hands
+at the object's far end. The object hangs from it by a 6-DoF joint (3 slides + 3 hinges) with friction,
+damping and limits and no spring inside the limits, and is welded to both palms' grasp points at the reset
+pose (the G1 has no fingers: the welds are the grasp). The object collides with the floor and with the
+robot's legs, torso and upper arms, not with the forearms and hands that hold it; the support body
+collides with nothing.
 """
 
 from dataclasses import dataclass, field
@@ -16,13 +19,19 @@ from cola_warp.assets.objects import MAX_BOXES, ObjectSpec, resolve_objects
 
 G1_XML = Path(__file__).with_name("g1.xml")
 PALM_BODIES = ("left_wrist_yaw_link", "right_wrist_yaw_link")
-PALM_SITES = ("left_palm", "right_palm")
+GRASP_SITES = ("left_grasp", "right_grasp")
+"""Where the palms hold the object (the rubber hands' origin, the release's palm point)."""
+KEYFRAME = "carry"
+"""The G1 keyframe every world resets to."""
+HOLDING_BODIES = ("left_elbow_link", "right_elbow_link")
+"""Roots of the forearm-and-hand subtrees that hold the object and so do not collide with it."""
 FOOT_BODIES = ("left_ankle_roll_link", "right_ankle_roll_link")
 OBJECT_JOINTS = ("obj_x", "obj_y", "obj_z", "obj_roll", "obj_pitch", "obj_yaw")
 TERRAINS = ("flat", "slope")
 
-# Collision groups: robot (type 2, affinity 1) meets the floor (type 1) but not itself; the object
-# (type 4, affinity 1) meets the floor only; the support body meets nothing.
+# Collision groups: robot (type 2, affinity 1) meets the floor (type 1) but not itself; the object (type 4,
+# affinity 1) meets the floor and the robot geoms whose affinity also has bit 4 (all but forearms and hands);
+# the support body meets nothing.
 ROBOT_CONTYPE, FLOOR_CONTYPE, OBJECT_CONTYPE = 2, 1, 4
 
 
@@ -38,24 +47,22 @@ class SceneConfig:
     """Slope angle in degrees (terrain "slope": uphill along +x, starting 1 m ahead of the robot)."""
     timestep: float = 0.005
     """Physics timestep, s."""
-    support_mass: float = 10.0
-    """Mass of the support body, kg."""
-    support_inertia: float = 2.0
+    support_mass: float = 3.0
+    """Mass of the support body (the human's hands), kg; its weight is compensated by the controller."""
+    support_inertia: float = 0.05
     """Diagonal inertia of the support body, kg m^2."""
-    slide_stiffness: float = 20000.0
-    """Stiffness of the three object slides, N/m."""
-    slide_damping: float = 200.0
+    slide_damping: float = 100.0
     """Damping of the three object slides, N s/m."""
-    slide_range: float = 0.1
-    """Travel limit of each object slide, ± m."""
-    hinge_stiffness: tuple[float, float, float] = (8000.0, 12000.0, 300.0)
-    """Stiffness of the roll, pitch and yaw hinges, N m/rad."""
-    hinge_damping: float = 60.0
+    slide_range: float = 0.02
+    """Travel limit of each object slide, ± m (the play of the human's grip)."""
+    hinge_damping: float = 2.0
     """Damping of the three object hinges, N m s/rad."""
-    hinge_range: float = 0.35
-    """Travel limit of each hinge, ± rad."""
+    hinge_range: tuple[float, float, float] = (0.3, 0.5, 0.3)
+    """Travel limits of the roll, pitch and yaw hinges, ± rad."""
     joint_friction: float = 0.5
-    """Friction loss on each of the six object joints."""
+    """Friction loss on each of the six object joints, N or N m."""
+    object_meets_robot: bool = True
+    """The object collides with the robot's legs, torso and upper arms (off: only with the floor, for comparison)."""
     solver_iterations: int = 20
     """Newton solver iterations."""
 
@@ -81,9 +88,9 @@ class Scene:
     objects: list[ObjectSpec] = field(default_factory=list)
     """Objects carried, world w carries objects[w % len(objects)]; empty for the robot alone."""
     grip: float = 0.0
-    """Half distance between the palms at the home pose, m."""
+    """Half distance between the palms' grasp points at the carry pose, m."""
     robot_end: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    """World position of the object's robot end (midway between the palms) at reset."""
+    """World position of the object's robot end (midway between the grasp points) at reset."""
     boxes: np.ndarray = field(default_factory=lambda: np.zeros((0, MAX_BOXES, 7)))
     """(n_objects, MAX_BOXES, 7) box layouts: half-size xyz, centre xyz, stretch flag."""
     mass_props: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
@@ -114,10 +121,10 @@ def _robot_spec(cfg: SceneConfig) -> mujoco.MjSpec:
     return spec
 
 
-def _home_qpos(model: mujoco.MjModel) -> np.ndarray:
+def _carry_qpos(model: mujoco.MjModel) -> np.ndarray:
     g1 = mujoco.MjModel.from_xml_path(str(G1_XML))
     q = model.qpos0.copy()
-    q[: g1.nq] = g1.key_qpos[0]
+    q[: g1.nq] = g1.key(KEYFRAME).qpos
     return q
 
 
@@ -158,25 +165,39 @@ def _add_support_and_object(spec: mujoco.MjSpec, cfg: SceneConfig, obj: ObjectSp
     axes = np.eye(3)
     for i, name in enumerate(OBJECT_JOINTS):
         slide = i < 3
+        limit = cfg.slide_range if slide else cfg.hinge_range[i - 3]
         body.add_joint(
             name=name, type=mujoco.mjtJoint.mjJNT_SLIDE if slide else mujoco.mjtJoint.mjJNT_HINGE,
-            axis=axes[i % 3], pos=[obj.length, 0, 0],
-            stiffness=[cfg.slide_stiffness if slide else cfg.hinge_stiffness[i - 3], 0, 0],
-            damping=[cfg.slide_damping if slide else cfg.hinge_damping, 0, 0],
-            frictionloss=cfg.joint_friction, limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-            range=[-cfg.slide_range, cfg.slide_range] if slide else [-cfg.hinge_range, cfg.hinge_range],
+            axis=axes[i % 3], pos=[obj.length, 0, 0], damping=[cfg.slide_damping if slide else cfg.hinge_damping, 0, 0],
+            frictionloss=cfg.joint_friction, limited=mujoco.mjtLimited.mjLIMITED_TRUE, range=[-limit, limit],
         )  # fmt: skip
     for i, (hx, hy, hz, x, y, z, _) in enumerate(obj.boxes(grip)):
         body.add_geom(
             name=f"object_box{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, hz], pos=[x, y, z],
             contype=OBJECT_CONTYPE, conaffinity=FLOOR_CONTYPE, density=0, rgba=list(obj.rgba),
         )  # fmt: skip
+    if cfg.object_meets_robot:
+        _let_object_meet_robot(spec)
     for side, palm in zip((1.0, -1.0), PALM_BODIES, strict=True):
         spec.add_equality(
             name=f"grasp_{palm.split('_')[0]}", type=mujoco.mjtEq.mjEQ_WELD, objtype=mujoco.mjtObj.mjOBJ_BODY,
             name1=palm, name2="object", data=np.r_[0.0, side * grip, 0.0, np.zeros(9)],
             solref=[0.02, 1.0],
         )  # fmt: skip
+
+
+def _let_object_meet_robot(spec: mujoco.MjSpec) -> None:
+    """Robot geoms outside the forearm-and-hand subtrees take the object's type into their affinity."""
+    holding = set()
+    for root in HOLDING_BODIES:
+        stack = [spec.body(root)]
+        while stack:
+            b = stack.pop()
+            holding.add(b.name)
+            stack.extend(b.bodies)
+    for geom in spec.geoms:
+        if geom.contype & ROBOT_CONTYPE and geom.parent.name not in holding:
+            geom.conaffinity |= OBJECT_CONTYPE
 
 
 def _set_weld_relpose(spec: mujoco.MjSpec, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -204,14 +225,15 @@ def _compile(spec: mujoco.MjSpec) -> mujoco.MjModel:
 
 
 def build_scene(cfg: SceneConfig | None = None) -> Scene:
-    """Builds and compiles the scene; keyframe "home" is the reset state (robot home, object in hand)."""
+    """Builds and compiles the scene; keyframe 0, "carry", is the reset state (robot in its carry pose, object in
+    hand)."""
     cfg = cfg or SceneConfig()
     spec = _robot_spec(cfg)
     robot = _compile(spec)
     data = mujoco.MjData(robot)
-    data.qpos[:] = _home_qpos(robot)
+    data.qpos[:] = _carry_qpos(robot)
     mujoco.mj_kinematics(robot, data)
-    palms = np.array([data.site_xpos[mujoco.mj_name2id(robot, mujoco.mjtObj.mjOBJ_SITE, s)] for s in PALM_SITES])
+    palms = np.array([data.site_xpos[mujoco.mj_name2id(robot, mujoco.mjtObj.mjOBJ_SITE, s)] for s in GRASP_SITES])
     end, grip = palms.mean(0), float(abs(palms[0, 1] - palms[1, 1]) / 2)
     _add_terrain(spec, cfg)
     objects = resolve_objects(cfg.object) if cfg.object is not None else []
@@ -219,11 +241,11 @@ def build_scene(cfg: SceneConfig | None = None) -> Scene:
         _add_support_and_object(spec, cfg, objects[0], end, grip)
     model = _compile(spec)
     data = mujoco.MjData(model)
-    data.qpos[:] = _home_qpos(model)
+    data.qpos[:] = _carry_qpos(model)
     mujoco.mj_kinematics(model, data)
     if objects:
         _set_weld_relpose(spec, model, data)
-    spec.add_key(name="home", qpos=data.qpos.copy(), ctrl=data.qpos[7:36].copy())
+    spec.add_key(name=KEYFRAME, qpos=data.qpos.copy(), ctrl=data.qpos[7:36].copy())
     model = _compile(spec)
     boxes = np.stack([o.boxes(grip) for o in objects]) if objects else np.zeros((0, MAX_BOXES, 7))
     props = [np.r_[o.mass, np.concatenate(o.mass_properties(grip))] for o in objects]

@@ -1,7 +1,8 @@
 """Goal command G on a timer, applied velocity in (0, G) plus noise at twice G's rate, EE pose goals.
 
 Each world owns an RNG state (`wp.rand_init(seed, world)`), so one seed gives one rollout.
-goal / applied rows: (vx, vy, wz, height); velocities are in the heading frame of whoever follows them.
+goal / applied rows: (vx, vy, wz, height). The WBC's goal velocities are in the robot's heading frame; the carry
+env's goal and applied velocities are in the world frame (the frame the human tracks them in, as in the release).
 """
 
 import warp as wp
@@ -17,14 +18,19 @@ def init_rng(seed: int, rng: wp.array[wp.uint32]):
 
 
 @wp.func
-def uniform(state: wp.uint32, lo: float, hi: float) -> float:
-    return lo + (hi - lo) * wp.randf(state)
+def uniform(rng: wp.array[wp.uint32], w: int, lo: float, hi: float) -> float:
+    """A draw from U(lo, hi) that advances world w's stream (a wp.func takes a scalar state by value, so the
+    state must live in the array: each call then gives a new number)."""
+    state = rng[w]
+    u = wp.randf(state)
+    rng[w] = state
+    return lo + (hi - lo) * u
 
 
 @wp.func
-def random_unit(state: wp.uint32) -> wp.vec3:
-    z = 2.0 * wp.randf(state) - 1.0
-    t = 2.0 * wp.pi * wp.randf(state)
+def random_unit(rng: wp.array[wp.uint32], w: int) -> wp.vec3:
+    z = uniform(rng, w, -1.0, 1.0)
+    t = uniform(rng, w, 0.0, 2.0 * wp.pi)
     r = wp.sqrt(wp.max(0.0, 1.0 - z * z))
     return wp.vec3(r * wp.cos(t), r * wp.sin(t), z)
 
@@ -51,30 +57,29 @@ def sample_commands(
 ):
     """Goals resample every goal_steps policy steps (and at reset); the applied velocity every goal_steps/2."""
     w = wp.tid()
-    state = rng[w]
     k = step_count[w]
     half = wp.max(goal_steps // 2, 1)
     if reset[w] != 0 or k % goal_steps == 0:
-        moving = wp.randf(state) >= standing_fraction
-        goal[w, 0] = uniform(state, vx[0], vx[1])
-        goal[w, 1] = uniform(state, vy[0], vy[1])
-        goal[w, 2] = uniform(state, wz[0], wz[1])
-        goal[w, 3] = uniform(state, height[0], height[1])
+        moving = uniform(rng, w, 0.0, 1.0) >= standing_fraction
+        goal[w, 0] = uniform(rng, w, vx[0], vx[1])
+        goal[w, 1] = uniform(rng, w, vy[0], vy[1])
+        goal[w, 2] = uniform(rng, w, wz[0], wz[1])
+        goal[w, 3] = uniform(rng, w, height[0], height[1])
         if not moving:
             goal[w, 0] = 0.0
             goal[w, 1] = 0.0
             goal[w, 2] = 0.0
         for h in range(2):
-            offset = wp.vec3(uniform(state, -0.5, 0.5), uniform(state, -0.5, 0.5), uniform(state, -0.5, 0.5))
-            angle = ee_cone * wp.randf(state)
-            ee_target[w, h] = wp.transform(offset * ee_cube, wp.quat_from_axis_angle(random_unit(state), angle))
+            offset = wp.vec3(uniform(rng, w, -0.5, 0.5), uniform(rng, w, -0.5, 0.5), uniform(rng, w, -0.5, 0.5))
+            angle = ee_cone * uniform(rng, w, 0.0, 1.0)
+            ee_target[w, h] = wp.transform(offset * ee_cube, wp.quat_from_axis_angle(random_unit(rng, w), angle))
         if reset[w] != 0:
             for h in range(2):
                 ee_goal[w, h] = wp.transform_identity()
     if reset[w] != 0 or k % half == 0:
         for i in range(3):
             g = goal[w, i]
-            applied[w, i] = g * wp.randf(state) + uniform(state, -noise, noise)
+            applied[w, i] = g * uniform(rng, w, 0.0, 1.0) + uniform(rng, w, -noise, noise)
         applied[w, 3] = goal[w, 3]
     # the EE goal approaches its target by SLERP (orientation) and lerp (position)
     for h in range(2):
@@ -85,4 +90,3 @@ def sample_commands(
         ee_goal[w, h] = wp.transform(p, r)
     if reset[w] != 0:
         step_count[w] = 0  # a new episode starts (its time-out counter with it)
-    rng[w] = state

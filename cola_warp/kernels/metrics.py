@@ -1,7 +1,8 @@
 """The paper's metrics per world and episode: Lin. Vel., Ang. Vel., Height Err., Avg E.F.
 
 Carry: Lin. Vel. = |v_robot - v_human| (horizontal), Ang. Vel. = |w_robot - w_human| (yaw), Height Err. =
-|h_human end - h_robot end|, Avg E.F. = |F_support-object| (horizontal), each averaged over the episode.
+|h_human end - h_robot end|, Avg E.F. = |F_support-object| (horizontal: the force the support body puts on
+the object through their joint), each averaged over the episode.
 WBC (no human): the same slots hold the command-tracking errors |v_heading_xy - G_xy|, |w_z - G_wz| and
 |z_pelvis - G_height|; the force slot is zero.
 """
@@ -9,6 +10,7 @@ WBC (no human): the same slots hold the command-tracking errors |v_heading_xy - 
 import warp as wp
 
 from cola_warp.kernels.common import qpos_quat, yaw_of, yaw_quat
+from cola_warp.kernels.state import CarryState, RobotState
 
 wp.set_module_options({"enable_backward": False})
 
@@ -18,23 +20,27 @@ NUM_METRICS = 4
 @wp.kernel
 def accumulate_metrics(
     qpos: wp.array2d[float],
-    base: wp.array2d[float],
-    obj_pose: wp.array2d[wp.vec3],
+    robot: RobotState,
+    carry: CarryState,
     goal: wp.array2d[float],
     has_object: int,
     sums: wp.array2d[float],
 ):
     w = wp.tid()
+    v = robot.lin_vel[w]
+    yaw_rate = robot.ang_vel[w][2]
     if has_object == 0:
-        v_head = wp.quat_rotate_inv(yaw_quat(yaw_of(qpos_quat(qpos, w, 3))), wp.vec3(base[w, 0], base[w, 1], 0.0))
+        v_head = wp.quat_rotate_inv(yaw_quat(yaw_of(qpos_quat(qpos, w, 3))), wp.vec3(v[0], v[1], 0.0))
         sums[w, 0] = sums[w, 0] + wp.length(wp.vec2(v_head[0] - goal[w, 0], v_head[1] - goal[w, 1]))
-        sums[w, 1] = sums[w, 1] + wp.abs(base[w, 5] - goal[w, 2])
-        sums[w, 2] = sums[w, 2] + wp.abs(qpos[w, 2] - goal[w, 3])
+        sums[w, 1] = sums[w, 1] + wp.abs(yaw_rate - goal[w, 2])
+        sums[w, 2] = sums[w, 2] + wp.abs(robot.height[w] - goal[w, 3])
         return
-    sums[w, 0] = sums[w, 0] + wp.length(wp.vec2(base[w, 0] - base[w, 13], base[w, 1] - base[w, 14]))
-    sums[w, 1] = sums[w, 1] + wp.abs(base[w, 5] - base[w, 10])
-    sums[w, 2] = sums[w, 2] + wp.abs(obj_pose[w, 1][2] - obj_pose[w, 0][2])
-    sums[w, 3] = sums[w, 3] + wp.length(wp.vec2(base[w, 11], base[w, 12]))
+    sv = carry.support_vel[w]
+    f = carry.force[w]
+    sums[w, 0] = sums[w, 0] + wp.length(wp.vec2(v[0] - sv[0], v[1] - sv[1]))
+    sums[w, 1] = sums[w, 1] + wp.abs(yaw_rate - carry.support_yaw_rate[w])
+    sums[w, 2] = sums[w, 2] + wp.abs(carry.human_end[w][2] - carry.robot_end[w][2])
+    sums[w, 3] = sums[w, 3] + wp.length(wp.vec2(f[0], f[1]))
 
 
 @wp.kernel

@@ -4,14 +4,21 @@ history rings, and the per-step tails (command, object facts, critic extras) wri
 import warp as wp
 
 from cola_warp.kernels.common import qpos_quat, terrain_height, yaw_of, yaw_quat
+from cola_warp.kernels.state import CarryState, RobotState
 
 wp.set_module_options({"enable_backward": False})
 
-POLICY_FRAME = 97  # joint pos 29, joint vel 29, root ang vel 3, root quat 4, gravity 3, last action 29
-COMMAND_DIM = 18  # vx, vy, wz, h, then per hand EE position offset 3 and quaternion (w-first) 4
-PRIV_FRAME = 13  # object position 3, quaternion 4, linear velocity 3, angular velocity 3 (robot heading frame)
-PRIV_TAIL = 6  # object mass, length, applied vx, vy, wz, height
-CRITIC_DIM = 10  # base lin vel (local) 3, base height 1, interaction force 2, foot contact 2, air time 2
+POLICY_FRAME = 93  # joint pos 29, joint vel 29, root ang vel (body) 3, projected gravity 3, last action 29
+COMMAND_DIM = 18  # vx, vy (heading frame), wz, h, then per hand EE position offset 3 and quaternion (w-first) 4
+PRIV_FRAME = 13  # object CoM position 3, quaternion 4, linear velocity 3, angular velocity 3 (robot heading frame)
+PRIV_TAIL = 6  # object mass, length, applied vx, vy (heading frame), wz, height
+CRITIC_DIM = 10  # base lin vel (local) 3, base height 1, interaction force (heading frame) 2, foot contact 2, air 2
+FORCE_SCALE = 0.01
+
+
+@wp.func
+def heading_of(qpos: wp.array2d[float], w: int) -> wp.quat:
+    return yaw_quat(yaw_of(qpos_quat(qpos, w, 3)))
 
 
 @wp.kernel
@@ -22,72 +29,108 @@ def policy_frame(
     last_action: wp.array2d[float],
     frame: wp.array2d[float],
 ):
+    """O_wbc: heading-invariant (orientation enters through projected gravity only, as in the release)."""
     w = wp.tid()
     n = default_pose.shape[0]
     for j in range(n):
         frame[w, j] = qpos[w, 7 + j] - default_pose[j]
         frame[w, n + j] = qvel[w, 6 + j] * 0.05
-        frame[w, 2 * n + 10 + j] = last_action[w, j]
-    q = qpos_quat(qpos, w, 3)
-    g = wp.quat_rotate_inv(q, wp.vec3(0.0, 0.0, -1.0))
+        frame[w, 2 * n + 6 + j] = last_action[w, j]
+    g = wp.quat_rotate_inv(qpos_quat(qpos, w, 3), wp.vec3(0.0, 0.0, -1.0))
     for i in range(3):
         frame[w, 2 * n + i] = qvel[w, 3 + i] * 0.25
-        frame[w, 2 * n + 7 + i] = g[i]
-    for i in range(4):
-        frame[w, 2 * n + 3 + i] = qpos[w, 3 + i]
+        frame[w, 2 * n + 3 + i] = g[i]
+
+
+@wp.struct
+class CommandView:
+    """How the goal reaches the policy: which entries it sees and what its height entry holds."""
+
+    show_velocity: int
+    """1: the goal's velocities (leader, WBC); 0: zeros (follower)."""
+    show_ee: int
+    """1: the EE goal (WBC); 0: the default grasp (carry)."""
+    world_frame: int
+    """1: the goal's (vx, vy) are in the world frame (carry) and are rotated into the robot's heading frame."""
+    height_source: int
+    """0: the goal's height (WBC); 1: goal height + offset (carry leader); 2: object CoM height + offset;
+    3: the nominal height."""
+    height_offset: float
+    """Pelvis height minus grasp height at the carry keyframe, m."""
+    nominal_height: float
+    """Pelvis height at the carry keyframe, m."""
+    height_range: wp.vec2
+    """The WBC's height command range: the carry height entries are clamped to it."""
+
+
+HEIGHT_FROM_GOAL, HEIGHT_FROM_CARRY_GOAL, HEIGHT_FROM_OBJECT, HEIGHT_NOMINAL = 0, 1, 2, 3
 
 
 @wp.kernel
 def command_tail(
+    qpos: wp.array2d[float],
     goal: wp.array2d[float],
     ee_goal: wp.array2d[wp.transform],
-    show_goal: int,
-    show_ee: int,
+    obj_com: wp.array[wp.vec3],
+    view: CommandView,
     offset: int,
     out: wp.array2d[float],
 ):
-    """Writes the goal command (zeros where the mode hides it) at out[w, offset:offset + 18]."""
+    """Writes the command the policy sees at out[w, offset:offset + 18]."""
     w = wp.tid()
-    for i in range(4):
-        out[w, offset + i] = wp.where(show_goal != 0, goal[w, i], 0.0)
-    for h in range(2):
-        t = ee_goal[w, h]
+    vel = wp.vec3(goal[w, 0], goal[w, 1], 0.0)
+    if view.world_frame != 0:
+        vel = wp.quat_rotate_inv(heading_of(qpos, w), vel)
+    out[w, offset] = wp.where(view.show_velocity != 0, vel[0], 0.0)
+    out[w, offset + 1] = wp.where(view.show_velocity != 0, vel[1], 0.0)
+    out[w, offset + 2] = wp.where(view.show_velocity != 0, goal[w, 2], 0.0)
+    h = goal[w, 3]
+    if view.height_source == HEIGHT_FROM_CARRY_GOAL:
+        h = goal[w, 3] + view.height_offset
+    elif view.height_source == HEIGHT_FROM_OBJECT:
+        h = obj_com[w][2] + view.height_offset
+    elif view.height_source == HEIGHT_NOMINAL:
+        h = view.nominal_height
+    if view.height_source != HEIGHT_FROM_GOAL:
+        h = wp.clamp(h, view.height_range[0], view.height_range[1])
+    out[w, offset + 3] = h
+    for k in range(2):
+        t = ee_goal[w, k]
         p = wp.transform_get_translation(t)
         r = wp.transform_get_rotation(t)
-        base = offset + 4 + 7 * h
+        base = offset + 4 + 7 * k
         for i in range(3):
-            out[w, base + i] = wp.where(show_ee != 0, p[i], 0.0)
-        out[w, base + 3] = wp.where(show_ee != 0, r[3], 1.0)
+            out[w, base + i] = wp.where(view.show_ee != 0, p[i], 0.0)
+        out[w, base + 3] = wp.where(view.show_ee != 0, r[3], 1.0)
         for i in range(3):
-            out[w, base + 4 + i] = wp.where(show_ee != 0, r[i], 0.0)
+            out[w, base + 4 + i] = wp.where(view.show_ee != 0, r[i], 0.0)
 
 
 @wp.kernel
 def privileged_frame(
     qpos: wp.array2d[float],
-    obj_pose: wp.array2d[wp.vec3],
-    obj_quat: wp.array[wp.quat],
-    obj_vel: wp.array2d[wp.vec3],
+    carry: CarryState,
     fresh: wp.array[wp.int32],
     reset_end: wp.vec3,
+    body_ipos: wp.array2d[wp.vec3],
+    obj_body: int,
     frame: wp.array2d[float],
 ):
     """Object state in the robot's heading frame, relative to the pelvis. Just-reset worlds use the
     reset pose (object level at the palms, at rest): their body poses are recomputed by the next step."""
     w = wp.tid()
-    q = qpos_quat(qpos, w, 3)
-    heading = yaw_quat(yaw_of(q))
+    heading = heading_of(qpos, w)
     root = wp.vec3(qpos[w, 0], qpos[w, 1], qpos[w, 2])
-    origin = obj_pose[w, 2]
-    rot = obj_quat[w]
-    v = wp.quat_rotate_inv(heading, obj_vel[w, 0])
-    om = wp.quat_rotate_inv(heading, obj_vel[w, 1])
+    com = carry.com[w]
+    rot = carry.quat[w]
+    v = wp.quat_rotate_inv(heading, carry.com_vel[w])
+    om = wp.quat_rotate_inv(heading, carry.ang_vel[w])
     if fresh[w] != 0:
-        origin = reset_end
+        com = reset_end + body_ipos[w, obj_body]
         rot = wp.quat_identity()
         v = wp.vec3(0.0)
         om = wp.vec3(0.0)
-    p = wp.quat_rotate_inv(heading, origin - root)
+    p = wp.quat_rotate_inv(heading, com - root)
     r = wp.quat_inverse(heading) * rot
     for i in range(3):
         frame[w, i] = p[i]
@@ -100,6 +143,7 @@ def privileged_frame(
 
 @wp.kernel
 def privileged_tail(
+    qpos: wp.array2d[float],
     obj_mass: wp.array[float],
     obj_length: wp.array[float],
     applied: wp.array2d[float],
@@ -107,18 +151,22 @@ def privileged_tail(
     out: wp.array2d[float],
 ):
     w = wp.tid()
+    vel = wp.quat_rotate_inv(heading_of(qpos, w), wp.vec3(applied[w, 0], applied[w, 1], 0.0))
     out[w, offset] = obj_mass[w]
     out[w, offset + 1] = obj_length[w]
-    for i in range(4):
-        out[w, offset + 2 + i] = applied[w, i]
+    out[w, offset + 2] = vel[0]
+    out[w, offset + 3] = vel[1]
+    out[w, offset + 4] = applied[w, 2]
+    out[w, offset + 5] = applied[w, 3]
 
 
 @wp.kernel
 def critic_extras(
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
-    base: wp.array2d[float],
-    foot_pos: wp.array2d[wp.vec3],
+    robot: RobotState,
+    carry: CarryState,
+    has_object: int,
     air_time: wp.array2d[float],
     fresh: wp.array[wp.int32],
     slope: wp.vec2,
@@ -132,9 +180,12 @@ def critic_extras(
     new = fresh[w] != 0
     for i in range(3):
         out[w, i] = v[i]
-    out[w, 3] = wp.where(new, qpos[w, 2] - terrain_height(qpos[w, 0], slope[0], slope[1]), base[w, 9])
-    out[w, 4] = wp.where(new, 0.0, base[w, 11] * 0.01)
-    out[w, 5] = wp.where(new, 0.0, base[w, 12] * 0.01)
+    out[w, 3] = wp.where(new, qpos[w, 2] - terrain_height(qpos[w, 0], slope[0], slope[1]), robot.height[w])
+    force = wp.vec3(0.0)
+    if has_object != 0 and not new:
+        force = wp.quat_rotate_inv(yaw_quat(yaw_of(q)), carry.force[w]) * FORCE_SCALE
+    out[w, 4] = force[0]
+    out[w, 5] = force[1]
     for f in range(2):
-        out[w, 6 + f] = wp.where(new or foot_pos[w, f][2] < 0.04, 1.0, 0.0)
+        out[w, 6 + f] = wp.where(new, 1.0, float(robot.foot_contact[w, f]))
         out[w, 8 + f] = air_time[w, f]

@@ -4,6 +4,7 @@ its geometry in the batched model fields), support-body gains and controller sta
 import warp as wp
 
 from cola_warp.kernels.commands import uniform
+from cola_warp.kernels.support import SupportState
 
 wp.set_module_options({"enable_backward": False})
 
@@ -22,12 +23,10 @@ def randomize_robot(
     fresh[w] = mask[w]
     if mask[w] == 0:
         return
-    state = rng[w]
     for j in range(num_joints):
-        qpos[w, 7 + j] = qpos[w, 7 + j] + uniform(state, -joint_noise, joint_noise)
+        qpos[w, 7 + j] = qpos[w, 7 + j] + uniform(rng, w, -joint_noise, joint_noise)
     air_time[w, 0] = 0.0
     air_time[w, 1] = 0.0
-    rng[w] = state
 
 
 @wp.kernel
@@ -58,28 +57,28 @@ def randomize_object(
     jnt_pos: wp.array2d[wp.vec3],
     obj_length: wp.array[float],
     obj_mass: wp.array[float],
+    load_share: wp.array[float],
     gains: wp.array2d[float],
-    integ: wp.array[wp.vec2],
-    prev_vel: wp.array[wp.vec2],
-    acc: wp.array[wp.vec2],
-    yaw_ref: wp.array[float],
-    effort: wp.array[float],
+    support: SupportState,
+    force_sum: wp.array[wp.vec3],
 ):
-    """ranges[o] = (mass lo, mass hi, length lo, length hi) multipliers; boxes[o, b] = half-size, centre, stretch."""
+    """ranges[o] = (mass lo, mass hi, length lo, length hi) multipliers; boxes[o, b] = half-size, centre, stretch;
+    mass_props[o] = (mass, CoM xyz, inertia xyz, length). The human's static load share is the CoM's fraction
+    of the way from the robot end to the human end."""
     w = wp.tid()
     if mask[w] == 0:
         return
-    state = rng[w]
     o = object_of_world[w]
     sm = float(1.0)
     sl = float(1.0)
     if randomize != 0:
-        sm = uniform(state, ranges[o, 0], ranges[o, 1])
-        sl = uniform(state, ranges[o, 2], ranges[o, 3])
+        sm = uniform(rng, w, ranges[o, 0], ranges[o, 1])
+        sl = uniform(rng, w, ranges[o, 2], ranges[o, 3])
     length = mass_props[o, 7] * sl
     mass = mass_props[o, 0] * sm
     obj_length[w] = length
     obj_mass[w] = mass
+    load_share[w] = wp.clamp(mass_props[o, 1] / mass_props[o, 7], 0.0, 1.0)
     body_mass[w, obj_body] = mass
     body_ipos[w, obj_body] = wp.vec3(mass_props[o, 1] * sl, mass_props[o, 2], mass_props[o, 3])
     body_inertia[w, obj_body] = wp.vec3(mass_props[o, 4] * sm, mass_props[o, 5] * sm * sl * sl,
@@ -101,13 +100,15 @@ def randomize_object(
         jnt_pos[w, first_joint + j] = wp.vec3(length, 0.0, 0.0)
     qpos[w, support_qpos] = robot_end[0] + length
     for k in range(gains.shape[1]):
-        gains[w, k] = base_gains[k] * uniform(state, gain_range[0], gain_range[1])
-    integ[w] = wp.vec2(0.0)
-    prev_vel[w] = wp.vec2(0.0)
-    acc[w] = wp.vec2(0.0)
-    yaw_ref[w] = 0.0
-    effort[w] = 0.0
-    rng[w] = state
+        gains[w, k] = base_gains[k] * uniform(rng, w, gain_range[0], gain_range[1])
+    support.vel_ref[w] = wp.vec2(0.0)
+    support.integ[w] = wp.vec2(0.0)
+    support.prev_vel[w] = wp.vec2(0.0)
+    support.acc[w] = wp.vec2(0.0)
+    support.height_ref[w] = robot_end[2]
+    support.yaw_ref[w] = 0.0
+    support.effort[w] = 0.0
+    force_sum[w] = wp.vec3(0.0)
 
 
 @wp.kernel
@@ -120,9 +121,7 @@ def push_hands(
 ):
     """Redraws each hand's push with the given probability per policy step; pushes persist otherwise."""
     w = wp.tid()
-    state = rng[w]
     for h in range(2):
-        if wp.randf(state) < probability:
-            f = wp.vec3(uniform(state, -1.0, 1.0), uniform(state, -1.0, 1.0), uniform(state, -1.0, 1.0))
+        if uniform(rng, w, 0.0, 1.0) < probability:
+            f = wp.vec3(uniform(rng, w, -1.0, 1.0), uniform(rng, w, -1.0, 1.0), uniform(rng, w, -1.0, 1.0))
             xfrc[w, bodies[h]] = wp.spatial_vector(f * max_force, wp.vec3(0.0))
-    rng[w] = state

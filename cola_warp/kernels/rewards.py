@@ -1,122 +1,165 @@
 """Reward terms (WBC and carry tables), their weighted sum and per-term episode sums.
 
-Term order is `RewardWeights.names()`. Each term value is multiplied by its weight and the policy dt.
+Every term has a slot named after its `RewardWeights` field (`TERM[name]`, and a warp constant per slot
+for the kernel); each term value is multiplied by its weight and the policy dt.
 """
 
 import warp as wp
 
-from cola_warp.kernels.common import phi, qpos_quat, terrain_height, yaw_of, yaw_quat
+from cola_warp.kernels.common import phi, yaw_of, yaw_quat
+from cola_warp.kernels.state import CarryState, RobotState
+from cola_warp.tasks.config import RewardWeights
 
 wp.set_module_options({"enable_backward": False})
 
-NUM_TERMS = 18
-POSE_SIGMA_SQ = 0.09  # (0.3 rad)^2: the default-pose kernel's width
-AIR_TIME_TARGET = 0.4
-CONTACT_HEIGHT = 0.04
+TERM = {name: i for i, name in enumerate(RewardWeights.names())}
+"""Slot of every reward term, in `RewardWeights` order."""
+NUM_TERMS = len(TERM)
+HEIGHT_DEADBAND = 0.02
+HEIGHT_SCALE = 0.0625  # (0.25)^2, the release's std of its height and EE terms
+TRACK_SCALE = 0.25  # (0.5)^2, the release's std of its velocity tracking
+AIR_TIME_CAP = 0.4
+# joint groups of the deviation terms (`deviation_group` per joint)
+DEV_NONE, DEV_HIP, DEV_ARMS, DEV_WAIST_YAW = 0, 1, 2, 3
+
+_S = {name: wp.constant(i) for name, i in TERM.items()}
+TRACK_LIN_VEL, TRACK_ANG_VEL, HEIGHT_ERROR, HEIGHT_TRACKING = (_S["track_lin_vel"], _S["track_ang_vel"],
+                                                               _S["height_error"], _S["height_tracking"])  # fmt: skip
+EE_POSITION, EE_ORIENTATION, LIN_VEL_Z, ANG_VEL_XY = (_S["ee_position"], _S["ee_orientation"], _S["lin_vel_z"],
+                                                      _S["ang_vel_xy"])  # fmt: skip
+ORIENTATION, ACTION_RATE, JOINT_ACC, ENERGY = _S["orientation"], _S["action_rate"], _S["joint_acc"], _S["energy"]
+JOINT_LIMITS, DEVIATION_HIP, DEVIATION_ARMS = _S["joint_limits"], _S["deviation_hip"], _S["deviation_arms"]
+DEVIATION_WAIST_YAW, FEET_SLIP, FEET_AIR_TIME = _S["deviation_waist_yaw"], _S["feet_slip"], _S["feet_air_time"]
+STAND_STILL, TERMINATION = _S["stand_still"], _S["termination"]
+OBJ_LIN_VEL, OBJ_YAW_VEL, OBJ_Z_VEL = _S["obj_lin_vel"], _S["obj_yaw_vel"], _S["obj_z_vel"]
+END_HEIGHT, SUPPORT_FORCE = _S["end_height"], _S["support_force"]
+TermVector = wp.types.vector(length=NUM_TERMS, dtype=float)
+
+
+@wp.func
+def quat_angle(a: wp.quat, b: wp.quat) -> float:
+    """Rotation angle between two orientations, rad."""
+    d = wp.quat_inverse(a) * b
+    return 2.0 * wp.atan2(wp.length(wp.vec3(d[0], d[1], d[2])), wp.abs(d[3]))
 
 
 @wp.kernel
 def compute_rewards(
     qpos: wp.array2d[float],
+    qvel: wp.array2d[float],
     qacc: wp.array2d[float],
     actuator_force: wp.array2d[float],
-    base: wp.array2d[float],
-    foot_pos: wp.array2d[wp.vec3],
-    foot_vel: wp.array2d[wp.vec3],
-    palm_rel: wp.array2d[wp.vec3],
-    palm_default: wp.array[wp.vec3],
-    obj_pose: wp.array2d[wp.vec3],
-    obj_vel: wp.array2d[wp.vec3],
+    robot: RobotState,
+    carry: CarryState,
+    grasp_default: wp.array[wp.vec3],
+    grasp_quat_default: wp.array[wp.quat],
     goal: wp.array2d[float],
     applied: wp.array2d[float],
     ee_goal: wp.array2d[wp.transform],
     last_action: wp.array2d[float],
     prev_action: wp.array2d[float],
     default_pose: wp.array[float],
+    deviation_group: wp.array[int],
     soft_lo: wp.array[float],
     soft_hi: wp.array[float],
+    terminated: wp.array[wp.int32],
     weights: wp.array[float],
     dt: float,
-    slope: wp.vec2,
     has_object: int,
     air_time: wp.array2d[float],
     terms: wp.array2d[float],
     reward: wp.array[float],
     episode_sums: wp.array2d[float],
 ):
+    """goal = (vx, vy heading frame, wz, pelvis height) for the WBC; applied = the human's (vx, vy world, wz,
+    height) in the carry env."""
     w = wp.tid()
-    q = qpos_quat(qpos, w, 3)
-    heading = yaw_quat(yaw_of(q))
-    v_world = wp.vec3(base[w, 0], base[w, 1], 0.0)
-    v_head = wp.quat_rotate_inv(heading, v_world)
-    yaw_rate = base[w, 5]
-    val = wp.vector(dtype=float, length=NUM_TERMS)
+    val = TermVector()
+    v = robot.lin_vel[w]
+    v_head = wp.quat_rotate_inv(yaw_quat(yaw_of(wp.quat(qpos[w, 4], qpos[w, 5], qpos[w, 6], qpos[w, 3]))), v)
+    yaw_rate = robot.ang_vel[w][2]
 
-    # velocity tracking against the goal (WBC)
-    val[0] = wp.exp(-((v_head[0] - goal[w, 0]) ** 2.0 + (v_head[1] - goal[w, 1]) ** 2.0) / 0.25)
-    val[1] = wp.exp(-((yaw_rate - goal[w, 2]) ** 2.0) / 0.25)
-    val[2] = wp.exp(-((qpos[w, 2] - goal[w, 3]) ** 2.0) / 0.01)
-    ee = float(0.0)
+    # command tracking (WBC)
+    val[TRACK_LIN_VEL] = wp.exp(-((v_head[0] - goal[w, 0]) ** 2.0 + (v_head[1] - goal[w, 1]) ** 2.0) / TRACK_SCALE)
+    val[TRACK_ANG_VEL] = wp.exp(-((yaw_rate - goal[w, 2]) ** 2.0) / TRACK_SCALE)
+    loose = wp.max(wp.abs(robot.height[w] - goal[w, 3]) - HEIGHT_DEADBAND, 0.0)
+    val[HEIGHT_ERROR] = loose
+    val[HEIGHT_TRACKING] = wp.exp(-loose / HEIGHT_SCALE)
+    pos_r = float(0.0)
+    rot_r = float(0.0)
     for h in range(2):
-        target = palm_default[h] + wp.transform_get_translation(ee_goal[w, h])
-        d = palm_rel[w, h] - target
-        ee += wp.exp(-wp.dot(d, d) / 0.01)
-    val[3] = ee
+        tf = ee_goal[w, h]
+        d = robot.grasp_pos[w, h] - (grasp_default[h] + wp.transform_get_translation(tf))
+        pos_r += wp.exp(-wp.length(d) / HEIGHT_SCALE)
+        target = wp.transform_get_rotation(tf) * grasp_quat_default[h]
+        rot_r += wp.exp(-quat_angle(robot.grasp_quat[w, h], target) / HEIGHT_SCALE)
+    val[EE_POSITION] = pos_r
+    val[EE_ORIENTATION] = rot_r
 
+    # base motion
+    wb = robot.ang_vel_b[w]
+    gb = robot.gravity_b[w]
+    val[LIN_VEL_Z] = v[2] * v[2]
+    val[ANG_VEL_XY] = wb[0] * wb[0] + wb[1] * wb[1]
+    val[ORIENTATION] = gb[0] * gb[0] + gb[1] * gb[1]
+
+    # joints
     rate = float(0.0)
     acc = float(0.0)
-    tau = float(0.0)
+    energy = float(0.0)
     lim = float(0.0)
-    pose = float(0.0)
-    for j in range(last_action.shape[1]):
+    dev = wp.vec4(0.0)
+    qd2 = float(0.0)
+    nj = last_action.shape[1]
+    for j in range(nj):
         da = last_action[w, j] - prev_action[w, j]
         rate += da * da
         acc += qacc[w, 6 + j] * qacc[w, 6 + j]
-        tau += actuator_force[w, j] * actuator_force[w, j]
+        qd = qvel[w, 6 + j]
+        qd2 += qd * qd
+        energy += wp.abs(actuator_force[w, j] * qd)
         x = qpos[w, 7 + j]
         lim += wp.max(soft_lo[j] - x, 0.0) + wp.max(x - soft_hi[j], 0.0)
-        pose += (x - default_pose[j]) * (x - default_pose[j])
-    val[4] = rate
-    val[5] = acc
-    val[6] = tau
-    val[7] = lim
-    val[17] = wp.exp(-pose / (float(last_action.shape[1]) * POSE_SIGMA_SQ))
-    val[8] = base[w, 6] * base[w, 6] + base[w, 7] * base[w, 7]
+        dev[deviation_group[j]] = dev[deviation_group[j]] + wp.abs(x - default_pose[j])
+    val[ACTION_RATE] = rate
+    val[JOINT_ACC] = acc
+    val[ENERGY] = energy
+    val[JOINT_LIMITS] = lim
+    val[DEVIATION_HIP] = dev[DEV_HIP]
+    val[DEVIATION_ARMS] = dev[DEV_ARMS]
+    val[DEVIATION_WAIST_YAW] = dev[DEV_WAIST_YAW]
+    still = wp.abs(goal[w, 0]) + wp.abs(goal[w, 1]) + wp.abs(goal[w, 2]) <= 1e-3
+    if still:
+        motion = wp.dot(v, v) + wp.dot(wb, wb) + (qd2 + rate) / float(nj)
+        val[STAND_STILL] = wp.exp(-motion / TRACK_SCALE)
 
+    # feet
     slip = float(0.0)
     air = float(0.0)
     moving = wp.abs(goal[w, 0]) + wp.abs(goal[w, 1]) + wp.abs(goal[w, 2]) > 0.1
     if has_object != 0:
         moving = wp.abs(applied[w, 0]) + wp.abs(applied[w, 1]) + wp.abs(applied[w, 2]) > 0.1
     for f in range(2):
-        p = foot_pos[w, f]
-        ground = terrain_height(p[0], slope[0], slope[1])
-        contact = p[2] - ground < CONTACT_HEIGHT
-        fv = foot_vel[w, f]
-        if contact:
+        if robot.foot_contact[w, f] != 0:
+            fv = robot.foot_vel[w, f]
             slip += fv[0] * fv[0] + fv[1] * fv[1]
             if air_time[w, f] > 0.0 and moving:
-                air += air_time[w, f] - AIR_TIME_TARGET
+                air += wp.min(air_time[w, f], AIR_TIME_CAP)
             air_time[w, f] = 0.0
         else:
             air_time[w, f] = air_time[w, f] + dt
-    val[9] = slip
-    val[10] = air
-    val[11] = 1.0
+    val[FEET_SLIP] = slip
+    val[FEET_AIR_TIME] = air
+    val[TERMINATION] = float(terminated[w])
 
     if has_object != 0:
-        # applied velocity is in the support body's heading frame (level support: its yaw ≈ object's)
-        sup_v = wp.vec3(applied[w, 0], applied[w, 1], 0.0)
-        robot_end = obj_pose[w, 0]
-        human_end = obj_pose[w, 1]
-        axis = human_end - robot_end
-        obj_heading = yaw_quat(wp.atan2(axis[1], axis[0]))
-        target = wp.quat_rotate(obj_heading, sup_v)
-        val[12] = phi(wp.length(wp.vec2(v_world[0] - target[0], v_world[1] - target[1])))
-        val[13] = phi(yaw_rate - applied[w, 2])
-        val[14] = wp.abs(obj_vel[w, 0][2])
-        val[15] = wp.abs(human_end[2] - robot_end[2])
-        val[16] = wp.length(wp.vec2(base[w, 11], base[w, 12]))
+        cv = carry.com_vel[w]
+        val[OBJ_LIN_VEL] = phi(wp.length(wp.vec2(cv[0] - applied[w, 0], cv[1] - applied[w, 1])))
+        val[OBJ_YAW_VEL] = phi(carry.ang_vel[w][2] - applied[w, 2])
+        val[OBJ_Z_VEL] = wp.abs(cv[2])
+        val[END_HEIGHT] = wp.abs(carry.human_end[w][2] - carry.robot_end[w][2])
+        fo = carry.force[w]
+        val[SUPPORT_FORCE] = wp.length(wp.vec2(fo[0], fo[1]))
 
     total = float(0.0)
     for k in range(NUM_TERMS):

@@ -1,12 +1,90 @@
 """Per-world quantities derived once per policy step and shared by rewards, terminations, metrics and
-observations: base motion, feet, palms, and (carry) the object's ends, velocity and interaction force.
-Velocities of feet and object are finite differences over the policy step."""
+observations, as named arrays: the robot's base, feet and grasp points, and (carry) the object, the
+human's support body and the force between them. Velocities of feet and object are finite differences
+over the policy step; the interaction force is the mean over the step's physics sub-steps."""
 
 import warp as wp
 
 from cola_warp.kernels.common import qpos_quat, terrain_height
 
 wp.set_module_options({"enable_backward": False})
+
+CONTACT_HEIGHT = 0.04
+"""A foot whose site is less than this above the terrain is in contact, m."""
+
+
+@wp.struct
+class RobotState:
+    """The robot's derived state (world frame unless named otherwise)."""
+
+    lin_vel: wp.array[wp.vec3]
+    """Pelvis linear velocity, world."""
+    ang_vel: wp.array[wp.vec3]
+    """Pelvis angular velocity, world."""
+    ang_vel_b: wp.array[wp.vec3]
+    """Pelvis angular velocity, pelvis frame."""
+    gravity_b: wp.array[wp.vec3]
+    """Unit gravity in the pelvis frame (projected gravity)."""
+    height: wp.array[float]
+    """Pelvis height above the terrain below it, m."""
+    foot_pos: wp.array2d[wp.vec3]
+    """Foot sites (left, right), world."""
+    foot_vel: wp.array2d[wp.vec3]
+    """Foot site velocities over the policy step, world."""
+    foot_contact: wp.array2d[wp.int32]
+    """1 where a foot site is within CONTACT_HEIGHT of the terrain (rewards and critic read the same flag)."""
+    grasp_pos: wp.array2d[wp.vec3]
+    """Grasp points (left, right) relative to the pelvis, pelvis frame."""
+    grasp_quat: wp.array2d[wp.quat]
+    """Hand orientations relative to the pelvis."""
+
+
+@wp.struct
+class CarryState:
+    """The carried object, the support body (the human's hands) and the force between them."""
+
+    robot_end: wp.array[wp.vec3]
+    """The object's robot end (midway between the grasp points), world."""
+    human_end: wp.array[wp.vec3]
+    """The object's human end, world."""
+    com: wp.array[wp.vec3]
+    """The object's centre of mass, world."""
+    quat: wp.array[wp.quat]
+    """The object's orientation."""
+    com_vel: wp.array[wp.vec3]
+    """Velocity of the object's centre of mass over the policy step, world."""
+    ang_vel: wp.array[wp.vec3]
+    """The object's angular velocity over the policy step, world."""
+    support_vel: wp.array[wp.vec3]
+    """The support body's linear velocity, world."""
+    support_yaw_rate: wp.array[float]
+    """The support body's yaw rate, rad/s."""
+    force: wp.array[wp.vec3]
+    """Force of the support body on the object, mean over the policy step's physics steps, world, N."""
+    force_sum: wp.array[wp.vec3]
+    """Running sum of that force over the current policy step's physics steps."""
+
+
+@wp.kernel
+def accumulate_interaction_force(
+    xfrc: wp.array2d[wp.spatial_vector],
+    qacc: wp.array2d[float],
+    support_body: int,
+    support_dof: int,
+    support_mass: float,
+    gravity: float,
+    carry: CarryState,
+):
+    """After a physics step: the force the support body put on the object through their joint.
+
+    The support body touches nothing but the object, so Newton's law on it alone gives that force:
+    m a = F_controller + m g + F_object→support, hence F_support→object = F_controller + m g - m a
+    (a = the step's qacc of its free joint, world frame). This is the force part of MuJoCo's cfrc_int of
+    the object body, without a pass over every body."""
+    w = wp.tid()
+    f = wp.spatial_top(xfrc[w, support_body])
+    a = wp.vec3(qacc[w, support_dof], qacc[w, support_dof + 1], qacc[w, support_dof + 2])
+    carry.force_sum[w] = carry.force_sum[w] + f + support_mass * (wp.vec3(0.0, 0.0, -gravity) - a)
 
 
 @wp.kernel
@@ -15,71 +93,63 @@ def derive_state(
     qvel: wp.array2d[float],
     xpos: wp.array2d[wp.vec3],
     xquat: wp.array2d[wp.quat],
+    xipos: wp.array2d[wp.vec3],
     site_xpos: wp.array2d[wp.vec3],
-    qfrc_passive: wp.array2d[float],
-    qfrc_constraint: wp.array2d[float],
     sites: wp.vec4i,
+    hand_bodies: wp.vec2i,
     obj_body: int,
     support_qvel: int,
-    slide_dof: int,
+    substeps: int,
     dt: float,
     slope: wp.vec2,
     obj_length: wp.array[float],
     fresh: wp.array[wp.int32],
-    base: wp.array2d[float],
-    foot_pos: wp.array2d[wp.vec3],
-    foot_vel: wp.array2d[wp.vec3],
-    palm_rel: wp.array2d[wp.vec3],
-    obj_pose: wp.array2d[wp.vec3],
-    obj_quat: wp.array[wp.quat],
-    obj_vel: wp.array2d[wp.vec3],
+    robot: RobotState,
+    carry: CarryState,
 ):
-    """sites = (left foot, right foot, left palm, right palm) site ids; obj_body < 0 for no object.
-
-    base[w] = (v_x, v_y, v_z world, w_x, w_y, w_z world, g_x, g_y, g_z projected gravity, height above
-    terrain, yaw rate of the support, F_int x, F_int y, support v_x, support v_y).
-    obj_pose[w] = (robot end, human end, object origin); obj_vel[w] = (linear, angular) world.
-    """
+    """sites = (left foot, right foot, left grasp, right grasp) site ids; obj_body < 0 for no object."""
     w = wp.tid()
     q = qpos_quat(qpos, w, 3)
     root = wp.vec3(qpos[w, 0], qpos[w, 1], qpos[w, 2])
-    omega = wp.quat_rotate(q, wp.vec3(qvel[w, 3], qvel[w, 4], qvel[w, 5]))
-    grav = wp.quat_rotate_inv(q, wp.vec3(0.0, 0.0, -1.0))
-    for i in range(3):
-        base[w, i] = qvel[w, i]
-        base[w, 3 + i] = omega[i]
-        base[w, 6 + i] = grav[i]
-    base[w, 9] = root[2] - terrain_height(root[0], slope[0], slope[1])
+    omega_b = wp.vec3(qvel[w, 3], qvel[w, 4], qvel[w, 5])
+    robot.lin_vel[w] = wp.vec3(qvel[w, 0], qvel[w, 1], qvel[w, 2])
+    robot.ang_vel_b[w] = omega_b
+    robot.ang_vel[w] = wp.quat_rotate(q, omega_b)
+    robot.gravity_b[w] = wp.quat_rotate_inv(q, wp.vec3(0.0, 0.0, -1.0))
+    robot.height[w] = root[2] - terrain_height(root[0], slope[0], slope[1])
     new = fresh[w] != 0
+    q_inv = wp.quat_inverse(q)
     for f in range(2):
         p = site_xpos[w, sites[f]]
         if new:
-            foot_vel[w, f] = wp.vec3(0.0)
+            robot.foot_vel[w, f] = wp.vec3(0.0)
         else:
-            foot_vel[w, f] = (p - foot_pos[w, f]) / dt
-        foot_pos[w, f] = p
-        palm_rel[w, f] = wp.quat_rotate_inv(q, site_xpos[w, sites[2 + f]] - root)
+            robot.foot_vel[w, f] = (p - robot.foot_pos[w, f]) / dt
+        robot.foot_pos[w, f] = p
+        robot.foot_contact[w, f] = wp.where(p[2] - terrain_height(p[0], slope[0], slope[1]) < CONTACT_HEIGHT, 1, 0)
+        robot.grasp_pos[w, f] = wp.quat_rotate_inv(q, site_xpos[w, sites[2 + f]] - root)
+        hq = xquat[w, hand_bodies[f]]
+        robot.grasp_quat[w, f] = q_inv * wp.normalize(wp.quat(hq[1], hq[2], hq[3], hq[0]))
     if obj_body < 0:
         return
     oq_mj = xquat[w, obj_body]
     oq = wp.normalize(wp.quat(oq_mj[1], oq_mj[2], oq_mj[3], oq_mj[0]))
     origin = xpos[w, obj_body]
-    human = origin + wp.quat_rotate(oq, wp.vec3(obj_length[w], 0.0, 0.0))
+    com = xipos[w, obj_body]
     if new:
-        obj_vel[w, 0] = wp.vec3(0.0)
-        obj_vel[w, 1] = wp.vec3(0.0)
+        carry.com_vel[w] = wp.vec3(0.0)
+        carry.ang_vel[w] = wp.vec3(0.0)
     else:
-        obj_vel[w, 0] = (origin - obj_pose[w, 2]) / dt
-        dq = oq * wp.quat_inverse(obj_quat[w])
+        carry.com_vel[w] = (com - carry.com[w]) / dt
+        dq = oq * wp.quat_inverse(carry.quat[w])
         if dq[3] < 0.0:
             dq = -dq
-        obj_vel[w, 1] = wp.vec3(dq[0], dq[1], dq[2]) * (2.0 / dt)
-    obj_pose[w, 0] = origin
-    obj_pose[w, 1] = human
-    obj_pose[w, 2] = origin
-    obj_quat[w] = oq
-    base[w, 10] = qvel[w, support_qvel + 5]  # support body angular velocity is local; level body: ≈ world z
-    base[w, 11] = qfrc_passive[w, slide_dof] + qfrc_constraint[w, slide_dof]
-    base[w, 12] = qfrc_passive[w, slide_dof + 1] + qfrc_constraint[w, slide_dof + 1]
-    base[w, 13] = qvel[w, support_qvel]
-    base[w, 14] = qvel[w, support_qvel + 1]
+        carry.ang_vel[w] = wp.vec3(dq[0], dq[1], dq[2]) * (2.0 / dt)
+    carry.robot_end[w] = origin
+    carry.human_end[w] = origin + wp.quat_rotate(oq, wp.vec3(obj_length[w], 0.0, 0.0))
+    carry.com[w] = com
+    carry.quat[w] = oq
+    carry.support_vel[w] = wp.vec3(qvel[w, support_qvel], qvel[w, support_qvel + 1], qvel[w, support_qvel + 2])
+    carry.support_yaw_rate[w] = qvel[w, support_qvel + 5]  # local angular velocity; the hands are kept level
+    carry.force[w] = carry.force_sum[w] / float(substeps)
+    carry.force_sum[w] = wp.vec3(0.0)

@@ -3,6 +3,8 @@ diverged physics; time-outs apart."""
 
 import warp as wp
 
+from cola_warp.kernels.state import CarryState, RobotState
+
 wp.set_module_options({"enable_backward": False})
 
 
@@ -26,9 +28,8 @@ def flag_body_contacts(
 
 @wp.kernel
 def check_terminations(
-    base: wp.array2d[float],
-    obj_pose: wp.array2d[wp.vec3],
-    obj_quat: wp.array[wp.quat],
+    robot: RobotState,
+    carry: CarryState,
     bad: wp.array[wp.int32],
     body_contact: wp.array[wp.int32],
     step_count: wp.array[int],
@@ -47,12 +48,12 @@ def check_terminations(
     w = wp.tid()
     steps = step_count[w] + 1
     step_count[w] = steps
-    fell = base[w, 9] < min_height or -base[w, 8] < min_up or body_contact[w] != 0
+    fell = robot.height[w] < min_height or -robot.gravity_b[w][2] < min_up or body_contact[w] != 0
     body_contact[w] = 0  # consumed: the contact kernel sets it again next step
     lost = False
     if has_object != 0:
-        up = wp.quat_rotate(obj_quat[w], wp.vec3(0.0, 0.0, 1.0))
-        drop = obj_pose[w, 1][2] - obj_pose[w, 0][2]
+        up = wp.quat_rotate(carry.quat[w], wp.vec3(0.0, 0.0, 1.0))
+        drop = carry.human_end[w][2] - carry.robot_end[w][2]
         lost = up[2] < min_obj_up or wp.abs(drop) > max_drop
     diverged = bad[w] != 0
     failures[w, 0] = wp.where(fell, 1, 0)

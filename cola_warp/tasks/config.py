@@ -5,6 +5,8 @@ from dataclasses import dataclass, field, fields
 from cola_warp.assets.scene import SceneConfig
 
 Range = tuple[float, float]
+HEIGHT_COMMANDS = ("object", "nominal")
+"""What a follower's policy sees as its height command (see `TaskConfig.height_command`)."""
 
 
 def _check_range(name: str, r: Range) -> None:
@@ -26,8 +28,8 @@ class CommandConfig:
     """Goal yaw rate, rad/s."""
     height: Range = (0.45, 0.9)
     """Goal root height (WBC) or support-body height (carry), m."""
-    standing_fraction: float = 0.1
-    """Fraction of goals with zero velocity."""
+    standing_fraction: float = 0.3
+    """Fraction of goals with zero velocity (the height goal is kept), as in the release."""
     applied_noise: float = 0.1
     """Bound of the uniform noise added to the applied velocity, m/s (rad/s for yaw)."""
     ee_cube: float = 0.15
@@ -55,44 +57,62 @@ CARRY_COMMANDS = CommandConfig(vx=(-0.6, 1.0), vy=(-0.3, 0.3), wz=(-0.8, 0.8), h
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weight of every reward term (0 disables a term); each term is multiplied by the policy dt."""
+    """Weight of every reward term (0 disables a term); each term is multiplied by the policy dt.
 
-    track_lin_vel: float = 2.0
-    """exp(-|v_xy - v_cmd|^2 / 0.25): base velocity tracking (WBC: goal; carry: applied velocity)."""
-    track_ang_vel: float = 1.0
-    """exp(-(w_z - w_cmd)^2 / 0.25): yaw-rate tracking."""
-    base_height: float = 0.5
-    """exp(-(h - h_cmd)^2 / 0.01): root height tracking (WBC only)."""
-    ee_tracking: float = 0.5
-    """exp(-|p_ee - p_goal|^2 / 0.01) summed over both hands (WBC only)."""
-    action_rate: float = -0.005
-    """|a_t - a_{t-1}|^2."""
-    joint_acc: float = -1e-7
-    """|qacc|^2 over the robot joints."""
-    torques: float = -1e-5
-    """|tau|^2 over the robot actuators."""
-    joint_limits: float = -5.0
-    """Sum of how far joints are beyond 90 % of their range, rad."""
+    Stage 1 follows the public COLA release's shape (Phase1RewardCfg): loose height terms, yaw tracking
+    above linear, joint deviation without the leg pitch chain, positive air time, a termination penalty.
+    The carry terms are the paper's table. The kernel's slot of every term is generated from this order."""
+
+    track_lin_vel: float = 1.8
+    """exp(-|v_xy - v_cmd|^2 / 0.25) in the heading frame (WBC)."""
+    track_ang_vel: float = 3.0
+    """exp(-(w_z - w_cmd)^2 / 0.25) (WBC)."""
+    height_error: float = -1.0
+    """max(|z - h_cmd| - 0.02, 0), m: the loose linear height penalty (WBC)."""
+    height_tracking: float = 1.5
+    """exp(-max(|z - h_cmd| - 0.02, 0) / 0.0625): the loose height reward (WBC)."""
+    ee_position: float = 1.0
+    """Sum over hands of exp(-|p_grasp - p_goal| / 0.0625), pelvis frame (WBC)."""
+    ee_orientation: float = 1.0
+    """Sum over hands of exp(-angle(q_grasp, q_goal) / 0.0625), pelvis frame (WBC)."""
+    lin_vel_z: float = -1.0
+    """v_z^2 of the pelvis."""
+    ang_vel_xy: float = -0.05
+    """|w_xy|^2 of the pelvis (body frame)."""
     orientation: float = -1.0
     """|g_xy|^2 of the projected gravity."""
-    feet_slip: float = -0.1
+    action_rate: float = -0.01
+    """|a_t - a_{t-1}|^2."""
+    joint_acc: float = -2.5e-7
+    """|qacc|^2 over the robot joints."""
+    energy: float = -1e-3
+    """Sum over joints of |tau * qdot|, W."""
+    joint_limits: float = -1.0
+    """Sum of how far joints are beyond 90 % of their range, rad."""
+    deviation_hip: float = -0.15
+    """L1 deviation from the default pose of hip yaw, hip roll, shoulder pitch and elbow, rad."""
+    deviation_arms: float = -0.2
+    """L1 deviation of waist roll and pitch, shoulder yaw and the wrists, rad."""
+    deviation_waist_yaw: float = -0.1
+    """L1 deviation of waist yaw, rad (hip pitch, knee, ankle and shoulder roll are free: squats are allowed)."""
+    feet_slip: float = -0.25
     """Sum over feet in contact of |v_foot,xy|^2."""
-    feet_air_time: float = 0.5
-    """Sum over feet of (air time - 0.4 s) at touch-down, while commanded to move."""
-    alive: float = 1.0
-    """1 per step alive."""
+    feet_air_time: float = 0.18
+    """Sum over feet of min(air time, 0.4 s) at touch-down, while commanded to move (positive only)."""
+    stand_still: float = 0.2
+    """exp(-(|v|^2 + |w|^2 + mean(qdot^2) + mean(da^2)) / 0.25) while the velocity command is zero (WBC)."""
+    termination: float = -200.0
+    """1 on the step an episode ends by failure (not by time-out)."""
     obj_lin_vel: float = 1.0
-    """Carry: exp(-|v_com,xy - v_applied|)."""
+    """Carry: exp(-|v_com,xy - v_applied|): the object's centre of mass against the human's velocity (world)."""
     obj_yaw_vel: float = 1.0
-    """Carry: exp(-|w_com,z - w_goal|)."""
+    """Carry: exp(-|w_obj,z - w_applied|): the object's yaw rate against the human's."""
     obj_z_vel: float = -0.05
-    """Carry: |v_obj,z|."""
+    """Carry: |v_com,z| of the object."""
     end_height: float = -10.0
     """Carry: |h_human end - h_robot end|."""
     support_force: float = -0.002
     """Carry: |F_support-object,xy|, N."""
-    default_pose: float = 0.5
-    """exp(-mean((q - q_default)^2) / 0.3^2): stay near the default pose (a humanoid WBC regularizer)."""
 
     @classmethod
     def names(cls) -> list[str]:
@@ -104,54 +124,68 @@ class RewardWeights:
         return [getattr(self, n) for n in self.names()]
 
 
-WBC_ONLY = ("base_height", "ee_tracking")
+WBC_ONLY = ("track_lin_vel", "track_ang_vel", "height_error", "height_tracking", "ee_position", "ee_orientation",
+            "stand_still")  # fmt: skip
+"""Terms that track the WBC's own command: off in the carry env, whose tracking terms are the object's."""
 CARRY_ONLY = ("obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height", "support_force")
 
 
 @dataclass(frozen=True)
 class SupportConfig:
-    """The simulated human's controller (support-body wrench).
+    """The simulated human's controller (support-body wrench), with the public COLA release's gains and caps.
 
-    Started from the public COLA release's gains; the velocity integral (a position hold at zero
-    velocity) and force cap are higher because this human also steadies a 33 kg robot through the
-    welded object, and the level hold is stiff enough to carry a stretcher's moment."""
+    Every force the human puts on the object passes through this wrench and the support body's own inertia
+    (`SceneConfig.support_mass`): horizontal at most `force_cap`, vertical at most `lift_cap` in all
+    (its own weight and its share of the object's included), yaw at most `yaw_cap`, roll and pitch at most
+    `level_cap`. A robot that does not balance itself falls: the human cannot hold it up."""
 
     vel_kp: float = 30.0
     """Horizontal velocity P gain, N/(m/s)."""
-    vel_ki: float = 1500.0
+    vel_ki: float = 60.0
     """Horizontal velocity I gain, N/m."""
     vel_kd: float = 0.1
     """Horizontal velocity D gain on the filtered acceleration, N/(m/s^2)."""
-    force_cap: float = 300.0
-    """Horizontal force cap, N (the integral stops growing while saturated)."""
+    force_cap: float = 100.0
+    """Horizontal force cap, N (the integral stops growing outward while saturated)."""
+    integral_cap: float = 15.0
+    """Cap on the integral term's force, N."""
+    vel_slew: float = 2.0
+    """Largest rate of change of the horizontal velocity reference, m/s^2."""
+    vel_deadband: float = 0.005
+    """Velocity errors below this are treated as zero, m/s."""
+    acc_cutoff: float = 20.0
+    """Cut-off of the low-pass filter on the acceleration used by the D term, Hz."""
     height_kp: float = 800.0
     """Height P gain, N/m."""
     height_kd: float = 35.0
     """Height D gain, N s/m."""
     lift_cap: float = 300.0
-    """Cap on the vertical PD force beyond gravity compensation, N."""
-    load_share: float = 1.0
-    """Share of the object's weight (and its moment) the human carries by feed-forward; below 1 the robot
-    carries the rest (at the reference arm gains it then sags more than 5 cm under a full stretcher)."""
+    """Cap on the total vertical force (PD plus gravity compensation), N."""
+    height_slew: float = 0.2
+    """Largest speed of the height reference, m/s."""
     yaw_kp: float = 40.0
-    """Yaw P gain toward the integrated yaw target, N m/rad."""
+    """Yaw P gain toward the integrated yaw-rate target, N m/rad."""
     yaw_kd: float = 4.0
     """Yaw-rate gain, N m s/rad."""
-    yaw_cap: float = 30.0
+    yaw_cap: float = 10.0
     """Yaw torque cap, N m."""
-    level_kp: float = 20000.0
-    """Roll/pitch hold P gain (the human keeps their hands level), N m/rad."""
-    level_kd: float = 400.0
+    level_kp: float = 100.0
+    """Roll/pitch hold P gain of the hands (kept level), N m/rad."""
+    level_kd: float = 5.0
     """Roll/pitch hold D gain, N m s/rad."""
+    level_cap: float = 10.0
+    """Cap on the roll/pitch hold torque, N m (a human's wrists)."""
     gain_range: Range = (0.8, 1.2)
-    """Multiplicative range of every gain, drawn per world at reset."""
-    acc_filter: float = 0.2
-    """Low-pass factor of the acceleration estimate used by the D term (0..1, 1 = no filter)."""
+    """Multiplicative range of every gain, drawn per world (and per gain) at reset."""
 
     def __post_init__(self) -> None:
         _check_range("support.gain_range", self.gain_range)
         if self.gain_range[0] < 0:
             raise ValueError(f"support.gain_range must not be negative, got {self.gain_range}")
+        for name in ("force_cap", "integral_cap", "lift_cap", "yaw_cap", "level_cap", "vel_slew", "height_slew",
+                     "acc_cutoff"):  # fmt: skip
+            if getattr(self, name) <= 0:
+                raise ValueError(f"support.{name} must be positive, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -209,7 +243,11 @@ class TaskConfig:
     decimation: int = 4
     """Physics steps per policy step (dt 0.005 x 4 = 50 Hz)."""
     mode: str = "leader"
-    """"follower" (goal input zero) or "leader" (goal given)."""
+    """"follower" (velocity goal hidden) or "leader" (goal given, in the robot's heading frame)."""
+    height_command: str = "object"
+    """Carry, follower: the height entry of the policy's command: "object" (the object's centre-of-mass height
+    plus the keyframe's pelvis-to-grasp offset: the teacher's privileged view) or "nominal" (the keyframe's
+    pelvis height: the student's, which sees no object state)."""
     history: int = 10
     """Frames kept for the policy and privileged groups (10, 25 or 50 in the paper)."""
     action_scale: float = 0.25
@@ -240,6 +278,8 @@ class TaskConfig:
     def __post_init__(self) -> None:
         if self.mode not in ("follower", "leader"):
             raise ValueError(f"mode must be 'follower' or 'leader', got {self.mode!r}")
+        if self.height_command not in HEIGHT_COMMANDS:
+            raise ValueError(f"height_command must be one of {list(HEIGHT_COMMANDS)}, got {self.height_command!r}")
         if self.history < 1:
             raise ValueError(f"history must be at least 1 frame, got {self.history}")
         if self.num_envs < 1:
@@ -275,7 +315,10 @@ def stage_config(stage: str, object: str = "box", terrain: str = "flat", mode: s
     """The task of a stage; `history` defaults to the stage's (25 for the student, else 10)."""
     if stage not in STAGES:
         raise ValueError(f"unknown stage {stage!r}; choose one of {list(STAGES)}")
+    if history is not None and history < 1:
+        raise ValueError(f"history must be at least 1 frame, got {history}")
     overrides.update(history=history or (25 if stage == "student" else 10), mode=mode)
+    overrides.setdefault("height_command", "nominal" if stage == "student" else "object")
     if stage == "wbc":
         return wbc_config(**overrides)
     return carry_config(object, terrain, **overrides)

@@ -15,7 +15,7 @@ import torch
 import warp as wp
 from tensordict import TensorDict
 
-from cola_warp.assets.scene import FOOT_BODIES, OBJECT_JOINTS, PALM_BODIES, Scene, build_scene
+from cola_warp.assets.scene import FOOT_BODIES, GRASP_SITES, OBJECT_JOINTS, PALM_BODIES, Scene, build_scene
 from cola_warp.kernels import actions as K_act
 from cola_warp.kernels import commands as K_cmd
 from cola_warp.kernels import history as K_hist
@@ -26,13 +26,19 @@ from cola_warp.kernels import rewards as K_rew
 from cola_warp.kernels import state as K_state
 from cola_warp.kernels import support as K_sup
 from cola_warp.kernels import terminations as K_term
-from cola_warp.tasks.config import CARRY_ONLY, WBC_ONLY, RewardWeights, TaskConfig
+from cola_warp.tasks.config import CARRY_ONLY, WBC_ONLY, CommandConfig, RewardWeights, TaskConfig
 from cola_warp.world import World, WorldConfig
 
 NUM_JOINTS = 29
-BASE_DIM = 15
+DEVIATION_GROUPS = {K_rew.DEV_HIP: ("hip_yaw", "hip_roll", "shoulder_pitch", "elbow"),
+                    K_rew.DEV_ARMS: ("waist_roll", "waist_pitch", "shoulder_yaw", "wrist"),
+                    K_rew.DEV_WAIST_YAW: ("waist_yaw",)}  # fmt: skip
+"""Joint-name fragments of each joint-deviation term (the release's); hip pitch, knee, ankle and shoulder roll
+are in none, so the WBC may squat and swing its arms' roll freely."""
 METRIC_NAMES = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force")
 FAILURE_NAMES = ("fell", "object_lost", "diverged")
+WBC_HEIGHT_RANGE = CommandConfig().height
+"""The WBC's height command range: the carry env's height commands are clamped into it."""
 
 
 def _site(model: mujoco.MjModel, name: str) -> int:
@@ -66,6 +72,7 @@ class ColaEnv:
         self._extras = self._make_extras()
         self._base_given = False
         self.world.pre_physics.append(self._launch_support)
+        self.world.post_physics.append(self._launch_interaction_force)
         self.world.randomize.append(self._launch_randomize)
         with wp.ScopedDevice(self.device):
             wp.launch(K_cmd.init_rng, self.num_envs, inputs=[cfg.seed], outputs=[self.rng])
@@ -83,7 +90,12 @@ class ColaEnv:
         rng = m.jnt_range[1 : 1 + NUM_JOINTS]
         mid, half = rng.mean(1), (rng[:, 1] - rng[:, 0]) / 2
         self.soft_lo, self.soft_hi = mid - 0.9 * half, mid + 0.9 * half
-        self.sites = wp.vec4i(*(_site(m, s) for s in ("left_foot", "right_foot", "left_palm", "right_palm")))
+        self.deviation_group = np.zeros(NUM_JOINTS, dtype=np.int32)
+        for group, fragments in DEVIATION_GROUPS.items():
+            for j, name in enumerate(self.joint_names):
+                if any(f in name for f in fragments):
+                    self.deviation_group[j] = group
+        self.sites = wp.vec4i(*(_site(m, s) for s in ("left_foot", "right_foot", *GRASP_SITES)))
         self.hand_bodies = wp.vec2i(*(_body(m, b) for b in PALM_BODIES))
         self.foot_bodies = [_body(m, b) for b in FOOT_BODIES]
         robot = m.body_rootid[m.geom_bodyid] == _body(m, "pelvis")
@@ -95,8 +107,12 @@ class ColaEnv:
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, 0)
         mujoco.mj_kinematics(m, d)
-        palms = [d.site_xpos[_site(m, s)] - d.qpos[:3] for s in ("left_palm", "right_palm")]
-        self.palm_default = np.array(palms)  # pelvis is level and heading +x at the keyframe
+        # the pelvis is level and heads +x at the keyframe: world offsets are pelvis-frame offsets
+        self.grasp_default = np.array([d.site_xpos[_site(m, s)] - d.qpos[:3] for s in GRASP_SITES])
+        self.grasp_quat_default = np.array([np.r_[d.xquat[_body(m, b)][1:], d.xquat[_body(m, b)][0]]
+                                            for b in PALM_BODIES])  # fmt: skip
+        self.nominal_height = float(d.qpos[2])
+        self.height_offset = float(-self.grasp_default[:, 2].mean())  # pelvis height minus grasp height
         if self.has_object:
             self.obj_body, self.support_body = _body(m, "object"), _body(m, "support")
             j0 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINTS[0])
@@ -116,25 +132,18 @@ class ColaEnv:
         def z(*shape, dtype=torch.float32):
             return torch.zeros(*shape, dtype=dtype, device=dev)
 
-        def w(t, dtype=None):
-            return wp.from_torch(t, dtype=dtype) if dtype else wp.from_torch(t)
-
         f32 = lambda a: torch.as_tensor(np.asarray(a), dtype=torch.float32, device=dev)  # noqa: E731
         self.t_actions, self.t_last, self.t_prev, self.t_base_action = z(n, 29), z(n, 29), z(n, 29), z(n, 29)
         self.t_default, self.t_scale = f32(self.default_pose), f32(self.action_scale)
+        self.t_deviation_group = torch.as_tensor(self.deviation_group, device=dev)
         self.t_soft_lo, self.t_soft_hi = f32(self.soft_lo), f32(self.soft_hi)
-        weights = self._weights()
         self.reward_names = RewardWeights.names()
-        self.t_weights = f32(weights)
+        self.t_weights = f32(self._weights())
         self.rng = wp.zeros(n, dtype=wp.uint32, device=self.device)
         self.t_goal, self.t_applied = z(n, 4), z(n, 4)
         self.t_ee_target, self.t_ee_goal = z(n, 2, 7), z(n, 2, 7)
         self.t_step = z(n, dtype=torch.int32)
-        self.t_base = z(n, BASE_DIM)
-        self.t_foot_pos, self.t_foot_vel, self.t_palm_rel = z(n, 2, 3), z(n, 2, 3), z(n, 2, 3)
-        self.t_palm_default = f32(self.palm_default)
-        self.t_obj_pose, self.t_obj_quat, self.t_obj_vel = z(n, 3, 3), z(n, 4), z(n, 2, 3)
-        self.t_obj_quat[:, 3] = 1.0
+        self.t_grasp_default, self.t_grasp_quat_default = f32(self.grasp_default), f32(self.grasp_quat_default)
         self.t_fresh = torch.ones(n, dtype=torch.int32, device=dev)
         self.t_air = z(n, 2)
         self.t_terms, self.t_reward = z(n, K_rew.NUM_TERMS), z(n)
@@ -146,14 +155,28 @@ class ColaEnv:
         self.t_step_sums, self.t_stats = z(num_stats), z(num_stats)
         self.t_body_contact = z(n, dtype=torch.int32)
         self.t_illegal_geoms = torch.as_tensor(self.illegal_contact_geoms, device=dev)
+        # derived state, by name (torch tensors `robot_<field>` / `carry_<field>`, warp structs over them)
+        self.robot_state = self._struct(K_state.RobotState, "robot", {
+            "lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
+            "foot_vel": (2, 3), "foot_contact": (2,), "grasp_pos": (2, 3), "grasp_quat": (2, 4)})  # fmt: skip
+        self.carry_state = self._struct(K_state.CarryState, "carry", {
+            "robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
+            "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)})  # fmt: skip
+        self.t_carry_quat[:, 3] = 1.0
         # support body (simulated human)
         s = cfg.support
         self.t_base_gains = f32([s.vel_kp, s.vel_ki, s.vel_kd, s.height_kp, s.height_kd, s.yaw_kp, s.yaw_kd,
-                               s.level_kp, s.level_kd])  # fmt: skip
+                                 s.level_kp, s.level_kd])  # fmt: skip
         self.t_gains = self.t_base_gains.repeat(n, 1)
-        self.t_effort, self.t_yaw_ref = z(n), z(n)
-        self.t_integ, self.t_prev_vel, self.t_acc = z(n, 2), z(n, 2), z(n, 2)
-        self.t_obj_length, self.t_obj_mass = z(n), z(n)
+        self.support_state = self._struct(K_sup.SupportState, "support", {
+            "vel_ref": (2,), "integ": (2,), "prev_vel": (2,), "acc": (2,), "height_ref": (), "yaw_ref": (),
+            "effort": ()})  # fmt: skip
+        self.support_limits = K_sup.SupportLimits()
+        for name in ("force_cap", "integral_cap", "vel_slew", "vel_deadband", "lift_cap", "height_slew", "yaw_cap",
+                     "level_cap"):  # fmt: skip
+            setattr(self.support_limits, name, float(getattr(s, name)))
+        self.support_limits.acc_alpha = float(np.exp(-2 * np.pi * s.acc_cutoff * self.scene.model.opt.timestep))
+        self.t_obj_length, self.t_obj_mass, self.t_load_share = z(n), z(n), z(n)
         sc = self.scene
         if self.has_object:
             lengths = np.array([[o.length] for o in sc.objects])
@@ -167,13 +190,14 @@ class ColaEnv:
         self.t_policy_frame, self.t_priv_frame = z(n, K_obs.POLICY_FRAME), z(n, K_obs.PRIV_FRAME)
         self.t_policy_ring, self.t_priv_ring = z(n, L, K_obs.POLICY_FRAME), z(n, L, K_obs.PRIV_FRAME)
         self.head = wp.zeros(1, dtype=int, device=self.device)
+        self.command_view = self._command_view()
         # warp views, made once
-        self.wv = {k[2:]: w(v) for k, v in vars(self).items() if k.startswith("t_") and isinstance(v, torch.Tensor)}
-        for k, dt in (("ee_target", wp.transform), ("ee_goal", wp.transform), ("foot_pos", wp.vec3),
-                      ("foot_vel", wp.vec3), ("palm_rel", wp.vec3), ("palm_default", wp.vec3),
-                      ("obj_pose", wp.vec3), ("obj_quat", wp.quat), ("obj_vel", wp.vec3), ("integ", wp.vec2),
-                      ("prev_vel", wp.vec2), ("acc", wp.vec2)):  # fmt: skip
-            self.wv[k] = w(getattr(self, "t_" + k), wp.transform if dt is wp.transform else dt)
+        self.wv = {k[2:]: wp.from_torch(v) for k, v in vars(self).items()
+                   if k.startswith("t_") and isinstance(v, torch.Tensor)}  # fmt: skip
+        for k in ("ee_target", "ee_goal"):
+            self.wv[k] = wp.from_torch(getattr(self, "t_" + k), dtype=wp.transform)
+        self.wv["grasp_default"] = wp.from_torch(self.t_grasp_default, dtype=wp.vec3)
+        self.wv["grasp_quat_default"] = wp.from_torch(self.t_grasp_quat_default, dtype=wp.quat)
         self.wv["applied_vel"] = wp.array(ptr=self.t_applied.data_ptr(), dtype=wp.vec2, shape=(n,),
                                           strides=(16,), device=self.device)  # fmt: skip
         self.wv["applied_height"] = wp.array(ptr=self.t_applied.data_ptr() + 12, dtype=float, shape=(n,),
@@ -184,8 +208,37 @@ class ColaEnv:
         # reference to the observations an action was computed from and copies them into its storage only
         # after the next env.step, so the step must not overwrite them in place.
         self._obs_sets = [self._obs_buffers() for _ in range(2)]
-        self._obs_views = [{k: w(t) for k, t in td.items()} for td in self._obs_sets]
+        self._obs_views = [{k: wp.from_torch(t) for k, t in td.items()} for td in self._obs_sets]
         self._cur = 0
+
+    def _struct(self, cls, prefix: str, shapes: dict[str, tuple[int, ...]]):
+        """A warp struct of per-world arrays, each a view of a torch tensor `t_<prefix>_<field>` (vector fields
+        as warp vectors or quaternions, int32 where the struct says so)."""
+        n, dev, out = self.num_envs, self.torch_device, cls()
+        for name, shape in shapes.items():
+            dtype = cls.vars[name].type.dtype
+            is_int = dtype == wp.int32
+            t = torch.zeros(n, *shape, dtype=torch.int32 if is_int else torch.float32, device=dev)
+            setattr(self, f"t_{prefix}_{name}", t)
+            setattr(out, name, wp.from_torch(t, dtype=dtype))
+        return out
+
+    def _command_view(self) -> K_obs.CommandView:
+        """What the policy's command tail shows, by task and mode (see `K_obs.CommandView`)."""
+        cfg, view = self.cfg, K_obs.CommandView()
+        carry = bool(self.has_object)
+        view.show_velocity = int(not carry or cfg.mode == "leader")
+        view.show_ee = int(not carry)
+        view.world_frame = int(carry)
+        if not carry:
+            view.height_source = K_obs.HEIGHT_FROM_GOAL
+        elif cfg.mode == "leader":
+            view.height_source = K_obs.HEIGHT_FROM_CARRY_GOAL
+        else:
+            view.height_source = K_obs.HEIGHT_FROM_OBJECT if cfg.height_command == "object" else K_obs.HEIGHT_NOMINAL
+        view.height_offset, view.nominal_height = self.height_offset, self.nominal_height
+        view.height_range = wp.vec2(*WBC_HEIGHT_RANGE)
+        return view
 
     def _obs_buffers(self) -> TensorDict:
         n, dev = self.num_envs, self.torch_device
@@ -196,21 +249,28 @@ class ColaEnv:
 
     def _weights(self) -> list[float]:
         rw = self.cfg.rewards
-        off = (WBC_ONLY + ("track_lin_vel", "track_ang_vel")) if self.has_object else CARRY_ONLY
+        off = WBC_ONLY if self.has_object else CARRY_ONLY
         return [0.0 if name in off else v for name, v in zip(rw.names(), rw.values(), strict=True)]
 
     # -- launches ----------------------------------------------------------------------------------------
     def _launch_support(self) -> None:
         if not self.has_object:
             return
-        s, v, d = self.cfg.support, self.wv, self.world.data
+        sc, v, d = self.cfg.scene, self.wv, self.world.data
         g = float(-self.scene.model.opt.gravity[2])
         wp.launch(K_sup.support_wrench, self.num_envs, inputs=[
             d.qpos, d.qvel, self.support_qpos, self.support_qvel, self.support_body,
-            float(self.scene.model.opt.timestep), g, v["gains"], wp.vec3(s.force_cap, s.lift_cap, s.yaw_cap),
-            s.acc_filter, float(self.cfg.scene.support_mass), d.xipos, self.obj_body, v["obj_mass"], s.load_share,
-            v["applied_vel"], v["applied_height"], v["applied_wz"], v["integ"], v["prev_vel"], v["acc"],
-            v["yaw_ref"], v["effort"], d.xfrc_applied])  # fmt: skip
+            float(self.scene.model.opt.timestep), g, v["gains"], self.support_limits, float(sc.support_mass),
+            v["obj_mass"], v["load_share"], v["applied_vel"], v["applied_height"], v["applied_wz"],
+            self.support_state], outputs=[d.xfrc_applied])  # fmt: skip
+
+    def _launch_interaction_force(self) -> None:
+        if not self.has_object:
+            return
+        d = self.world.data
+        wp.launch(K_state.accumulate_interaction_force, self.num_envs, inputs=[
+            d.xfrc_applied, d.qacc, self.support_body, self.support_qvel, float(self.cfg.scene.support_mass),
+            float(-self.scene.model.opt.gravity[2]), self.carry_state])  # fmt: skip
 
     def _launch_randomize(self, mask: wp.array) -> None:
         cfg, v, d, m = self.cfg, self.wv, self.world.data, self.world.model
@@ -223,34 +283,32 @@ class ColaEnv:
                 v["object_of_world"], self.obj_body, self.obj_first_geom, self.obj_first_joint, self.support_qpos,
                 wp.vec3(*self.scene.robot_end), v["base_gains"],
                 wp.vec2(*sp.gain_range), d.qpos, m.body_mass, m.body_inertia, m.body_ipos, m.body_pos, m.geom_size,
-                m.geom_pos, m.geom_rbound, m.geom_aabb, m.jnt_pos, v["obj_length"], v["obj_mass"],
-                v["gains"], v["integ"], v["prev_vel"], v["acc"], v["yaw_ref"], v["effort"]])  # fmt: skip
+                m.geom_pos, m.geom_rbound, m.geom_aabb, m.jnt_pos, v["obj_length"], v["obj_mass"], v["load_share"],
+                v["gains"], self.support_state, self.carry_state.force_sum])  # fmt: skip
 
     def _post_physics(self) -> None:
         cfg, v, d = self.cfg, self.wv, self.world.data
         n, tc = self.num_envs, cfg.terminations
         wp.launch(K_state.derive_state, n, inputs=[
-            d.qpos, d.qvel, d.xpos, d.xquat, d.site_xpos, d.qfrc_passive, d.qfrc_constraint, self.sites,
-            self.obj_body, self.support_qvel, self.obj_slide_dof, self.dt, self.slope, v["obj_length"], v["fresh"]],
-            outputs=[v["base"], v["foot_pos"], v["foot_vel"], v["palm_rel"], v["obj_pose"], v["obj_quat"],
-                     v["obj_vel"]])  # fmt: skip
-        wp.launch(K_rew.compute_rewards, n, inputs=[
-            d.qpos, d.qacc, d.actuator_force, v["base"], v["foot_pos"], v["foot_vel"], v["palm_rel"],
-            v["palm_default"], v["obj_pose"], v["obj_vel"], v["goal"], v["applied"], v["ee_goal"], v["last"],
-            v["prev"], v["default"], v["soft_lo"], v["soft_hi"], v["weights"], self.dt, self.slope, self.has_object],
-            outputs=[v["air"], v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
+            d.qpos, d.qvel, d.xpos, d.xquat, d.xipos, d.site_xpos, self.sites, self.hand_bodies, self.obj_body,
+            self.support_qvel, cfg.decimation, self.dt, self.slope, v["obj_length"], v["fresh"], self.robot_state,
+            self.carry_state])  # fmt: skip
         if tc.body_contact:
             con = d.contact
             wp.launch(K_term.flag_body_contacts, d.naconmax, inputs=[d.nacon, con.geom, con.dist, con.worldid,
                       v["illegal_geoms"]], outputs=[v["body_contact"]])  # fmt: skip
         wp.launch(K_term.check_terminations, n, inputs=[
-            v["base"], v["obj_pose"], v["obj_quat"], self.world.bad, v["body_contact"], v["step"],
-            self.max_episode_length,
+            self.robot_state, self.carry_state, self.world.bad, v["body_contact"], v["step"], self.max_episode_length,
             tc.min_base_height, float(np.cos(tc.max_tilt)), float(np.cos(tc.max_object_tilt)), tc.max_end_drop,
             self.has_object], outputs=[v["terminated"], v["truncated"], self.world.reset_mask,
             v["failures"]])  # fmt: skip
-        wp.launch(K_met.accumulate_metrics, n, inputs=[d.qpos, v["base"], v["obj_pose"], v["goal"], self.has_object],
-                  outputs=[v["metric_sums"]])  # fmt: skip
+        wp.launch(K_rew.compute_rewards, n, inputs=[
+            d.qpos, d.qvel, d.qacc, d.actuator_force, self.robot_state, self.carry_state, v["grasp_default"],
+            v["grasp_quat_default"], v["goal"], v["applied"], v["ee_goal"], v["last"], v["prev"], v["default"],
+            v["deviation_group"], v["soft_lo"], v["soft_hi"], v["terminated"], v["weights"], self.dt,
+            self.has_object], outputs=[v["air"], v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
+        wp.launch(K_met.accumulate_metrics, n, inputs=[d.qpos, self.robot_state, self.carry_state, v["goal"],
+                  self.has_object], outputs=[v["metric_sums"]])  # fmt: skip
         self._close_episodes()
 
     def _close_episodes(self) -> None:
@@ -280,23 +338,22 @@ class ColaEnv:
     def _observe(self, mask: wp.array, out: dict[str, wp.array]) -> None:
         """Observation frames → history rings → the observation buffers `out` (one of the two sets)."""
         v, d, n, L = self.wv, self.world.data, self.num_envs, self.cfg.history
-        show_goal = int(not self.has_object or self.cfg.mode == "leader")
         wp.launch(K_obs.policy_frame, n, inputs=[d.qpos, d.qvel, v["default"], v["last"]],
                   outputs=[v["policy_frame"]])  # fmt: skip
         wp.launch(K_hist.push_and_read, (n, K_obs.POLICY_FRAME), inputs=[v["policy_frame"], mask, self.head],
                   outputs=[v["policy_ring"], out["policy"]])  # fmt: skip
-        wp.launch(K_obs.command_tail, n, inputs=[v["goal"], v["ee_goal"], show_goal, int(not self.has_object),
-                  L * K_obs.POLICY_FRAME], outputs=[out["policy"]])  # fmt: skip
+        wp.launch(K_obs.command_tail, n, inputs=[d.qpos, v["goal"], v["ee_goal"], self.carry_state.com,
+                  self.command_view, L * K_obs.POLICY_FRAME], outputs=[out["policy"]])  # fmt: skip
         if self.has_object:
-            wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, v["obj_pose"], v["obj_quat"], v["obj_vel"],
-                      v["fresh"], wp.vec3(*self.scene.robot_end)],
+            wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, self.carry_state, v["fresh"],
+                      wp.vec3(*self.scene.robot_end), self.world.model.body_ipos, self.obj_body],
                       outputs=[v["priv_frame"]])  # fmt: skip
             wp.launch(K_hist.push_and_read, (n, K_obs.PRIV_FRAME), inputs=[v["priv_frame"], mask, self.head],
                       outputs=[v["priv_ring"], out["privileged"]])  # fmt: skip
-            wp.launch(K_obs.privileged_tail, n, inputs=[v["obj_mass"], v["obj_length"], v["applied"],
+            wp.launch(K_obs.privileged_tail, n, inputs=[d.qpos, v["obj_mass"], v["obj_length"], v["applied"],
                       L * K_obs.PRIV_FRAME], outputs=[out["privileged"]])  # fmt: skip
-        wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, v["base"], v["foot_pos"], v["air"], v["fresh"],
-                  self.slope], outputs=[out["critic"]])  # fmt: skip
+        wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, self.robot_state, self.carry_state, self.has_object,
+                  v["air"], v["fresh"], self.slope], outputs=[out["critic"]])  # fmt: skip
         wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])
 
     def _step_body(self, out: dict[str, wp.array]) -> None:

@@ -1,7 +1,3 @@
-"""Rerun visualization of rollouts: `python -m cola_warp.viz`, and `save_rollout_rrd` for training."""
-
-from cola_warp.viz.cli import main
-from cola_warp.viz.policy import PolicyError, load_policy, zero_policy
-from cola_warp.viz.rollout import make_config, record_rollout, save_rollout_rrd
-
-__all__ = ["PolicyError", "load_policy", "main", "make_config", "record_rollout", "save_rollout_rrd", "zero_policy"]
+"""Rerun visualization of rollouts: `python -m cola_warp.viz` (`cli`), `rollout.save_rollout_rrd` for training,
+`policy.load_policy` for checkpoints and exports. Nothing is imported here, so loading a policy does not
+import rerun (the GPU machines have no rerun-sdk)."""

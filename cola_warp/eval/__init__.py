@@ -1,0 +1,1 @@
+"""Deterministic evaluation: the actor's mean on fixed seeds, measured from the env's own state."""

@@ -1,0 +1,80 @@
+"""Stage 1 from a deterministic rollout: command-tracking errors and survival of a WBC policy.
+
+Every world runs one episode (the env's 20 s) under the policy's mean action with pushes off; the errors are
+averaged over the steps at which a world is alive: linear velocity |v_xy - G_xy| in the heading frame,
+yaw rate |w_z - G_wz| and pelvis height |z - G_h|. `reference` gives the same errors for a robot that
+stands still at the keyframe height without turning, under the same command distribution.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from cola_warp.tasks.config import CommandConfig, PushConfig, stage_config
+from cola_warp.tasks.env import ColaEnv
+from cola_warp.viz.policy import Policy
+
+
+@dataclass(frozen=True)
+class TrackingResult:
+    """Means over alive steps of all worlds, and the share of worlds alive at the end of the episode."""
+
+    lin_vel_err: float
+    ang_vel_err: float
+    height_err: float
+    survival: float
+    worlds: int
+    seconds: float
+
+
+def wbc_env(num_envs: int, device: str, seed: int, history: int | None = None) -> ColaEnv:
+    """The stage-1 env as evaluated: the training command table, no pushes."""
+    return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed,
+                                pushes=PushConfig(max_force=0.0)))  # fmt: skip
+
+
+@torch.inference_mode()
+def evaluate_tracking(env: ColaEnv, policy: Policy, seconds: float | None = None) -> TrackingResult:
+    """Rolls every world for `seconds` (default one episode) from a fresh reset; see the module docstring."""
+    steps = env.max_episode_length if seconds is None else int(round(seconds / env.dt))
+    obs = env.reset()
+    alive = torch.ones(env.num_envs, dtype=torch.bool, device=env.torch_device)
+    sums = torch.zeros(3, device=env.torch_device)
+    count = torch.zeros((), device=env.torch_device)
+    for _ in range(steps):
+        goal = env.t_goal.clone()  # the command the policy acted on
+        obs, _, done, _ = env.step(policy(obs))
+        failed = done.bool() & ~env.t_truncated.bool()
+        alive &= ~failed
+        yaw = _yaw(env.world.qpos[:, 3:7])
+        v = env.t_robot_lin_vel
+        c, s = torch.cos(yaw), torch.sin(yaw)
+        v_head = torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], dim=1)
+        errs = torch.stack([(v_head - goal[:, :2]).norm(dim=1), (env.t_robot_ang_vel[:, 2] - goal[:, 2]).abs(),
+                            (env.t_robot_height - goal[:, 3]).abs()])  # fmt: skip
+        live = alive & ~done.bool()
+        sums += (errs * live).sum(dim=1)
+        count += live.sum()
+    means = (sums / count.clamp(min=1)).tolist()
+    return TrackingResult(*means, survival=float(alive.float().mean()), worlds=env.num_envs, seconds=steps * env.dt)
+
+
+def reference(commands: CommandConfig, nominal_height: float) -> TrackingResult:
+    """Expected errors of a robot standing still at `nominal_height`, under the command table (closed form
+    for the height and yaw; the linear error by quadrature over the uniform ranges)."""
+    moving = 1.0 - commands.standing_fraction
+    lo, hi = commands.wz
+    yaw = moving * (lo * lo + hi * hi) / (2 * (hi - lo)) if hi > lo else moving * abs(lo)
+    a, b = commands.height
+    c = nominal_height
+    height = ((c - a) ** 2 + (b - c) ** 2) / (2 * (b - a)) if b > a else abs(c - a)
+    vx = np.linspace(*commands.vx, 201)
+    vy = np.linspace(*commands.vy, 201)
+    lin = moving * float(np.hypot(*np.meshgrid(vx, vy)).mean())
+    return TrackingResult(lin, yaw, height, survival=1.0, worlds=0, seconds=0.0)
+
+
+def _yaw(q: torch.Tensor) -> torch.Tensor:
+    w, x, y, z = q.unbind(dim=1)
+    return torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
