@@ -71,25 +71,45 @@ def test_actuators(g1):
         np.testing.assert_allclose(g1.actuator_forcerange[i], [-effort, effort])
 
 
-def test_home_keyframe(g1):
-    assert g1.nkey >= 1
-    q = g1.key_qpos[0]
+def _joint(m, q, name):
+    return q[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]]
 
-    def j(name):
-        return q[g1.jnt_qposadr[mujoco.mj_name2id(g1, mujoco.mjtObj.mjOBJ_JOINT, name)]]
 
-    assert q[2] == pytest.approx(0.7837)
-    np.testing.assert_allclose(q[3:7], [1, 0, 0, 0])
+def test_keyframes(g1):
+    carry, home = g1.key("carry"), g1.key("home")
+    assert g1.key_qpos[0] == pytest.approx(carry.qpos)  # the carry pose is keyframe 0, the reset pose
+    # the public COLA release's pose (G1_HAND_FIXED_CFG); every joint not named is 0
+    release = {"hip_pitch": -0.2, "knee": 0.42, "ankle_pitch": -0.23, "right_wrist_roll": np.pi / 2,
+               "left_wrist_roll": -np.pi / 2}  # fmt: skip
+    for j in range(1, g1.njnt):
+        name = g1.joint(j).name
+        want = [v for k, v in release.items() if k in name]
+        assert _joint(g1, carry.qpos, name) == pytest.approx(want[0] if want else 0.0, abs=1e-6), name
+    np.testing.assert_allclose(carry.qpos[3:7], [1, 0, 0, 0])
+    np.testing.assert_allclose(carry.ctrl, carry.qpos[7:36])
+    # the reference's standing pose
+    assert home.qpos[2] == pytest.approx(0.7837)
     for side in ("left", "right"):
-        assert j(f"{side}_hip_pitch_joint") == pytest.approx(-0.1)
-        assert j(f"{side}_knee_joint") == pytest.approx(0.3)
-        assert j(f"{side}_ankle_pitch_joint") == pytest.approx(-0.2)
-        assert j(f"{side}_shoulder_pitch_joint") == pytest.approx(0.2)
-        assert j(f"{side}_elbow_joint") == pytest.approx(1.28)
-    assert j("left_shoulder_roll_joint") == pytest.approx(0.2)
-    assert j("right_shoulder_roll_joint") == pytest.approx(-0.2)
-    # the keyframe's ctrl holds the same joint targets
-    np.testing.assert_allclose(g1.key_ctrl[0], q[7:36])
+        assert _joint(g1, home.qpos, f"{side}_knee_joint") == pytest.approx(0.3)
+        assert _joint(g1, home.qpos, f"{side}_elbow_joint") == pytest.approx(1.28)
+    np.testing.assert_allclose(home.ctrl, home.qpos[7:36])
+
+
+def test_carry_keyframe_grasp_and_feet(g1):
+    """Palms where the release puts them (its palm point, in the pelvis frame), facing each other; feet on the floor."""
+    d = mujoco.MjData(g1)
+    mujoco.mj_resetDataKeyframe(g1, d, 0)
+    mujoco.mj_kinematics(g1, d)
+    release = {"left": ((0.2413, 0.1517, 0.0952), (0.707, -0.707, 0, 0)),
+               "right": ((0.2413, -0.1516, 0.0952), (0.707, 0.707, 0, 0))}  # fmt: skip
+    for side, (pos, quat) in release.items():
+        site = mujoco.mj_name2id(g1, mujoco.mjtObj.mjOBJ_SITE, f"{side}_grasp")
+        assert np.linalg.norm(d.site_xpos[site] - d.qpos[:3] - pos) < 0.02, side
+        hand = d.xquat[mujoco.mj_name2id(g1, mujoco.mjtObj.mjOBJ_BODY, f"{side}_wrist_yaw_link")]
+        assert abs(np.dot(hand, np.array(quat) / np.linalg.norm(quat))) > np.cos(0.05 / 2), side
+    feet = [g for g in range(g1.ngeom) if "foot" in g1.geom(g).name]
+    lowest = min(d.geom_xpos[g][2] - g1.geom_size[g][0] for g in feet)
+    assert abs(lowest) < 0.002
 
 
 def test_no_meshes_and_sites(g1):
@@ -140,24 +160,70 @@ def test_object_scene(obj, scenes):
     names = [m.joint(m.body_jntadr[obj_body] + i).name for i in range(6)]
     assert names == list(OBJECT_JOINTS)
     assert m.body_mass[obj_body] == pytest.approx(OBJECTS[obj].mass)
-    # no collision between robot geoms and object/support geoms
-    pelvis = scene.body("pelvis")
+    # the 6-DoF joint: friction, damping and limits, no spring
+    for i in range(6):
+        j = m.body_jntadr[obj_body] + i
+        assert m.jnt_stiffness[j] == 0 and m.jnt_limited[j] and m.jnt_range[j, 1] > 0
+        assert m.dof_damping[m.jnt_dofadr[j]] > 0 and m.dof_frictionloss[m.jnt_dofadr[j]] > 0
+    # the object meets the floor and the robot's legs and torso, not the forearms and hands; the support body
+    # meets nothing
+    pelvis, objects = scene.body("pelvis"), _subtree_geoms(m, obj_body)
+    holding = set(_subtree_geoms(m, scene.body("left_elbow_link")) + _subtree_geoms(m, scene.body("right_elbow_link")))
     robot = _subtree_geoms(m, pelvis)
-    other = _subtree_geoms(m, support)
-    assert robot and other
-    for g1 in robot:
-        for g2 in other:
-            assert not _collides(m, g1, g2), (m.geom(g1).name, m.geom(g2).name)
-    # robot geoms do not collide with each other either, but do with the floor
+    for name in ("left_thigh_collision", "right_shin_collision", "torso_collision", "pelvis_collision"):
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, name)
+        assert all(_collides(m, g, o) for o in objects), name
+    for g in holding:
+        assert not any(_collides(m, g, o) for o in objects), m.geom(g).name
+    for g in _subtree_geoms(m, support):
+        if g not in objects:
+            assert not any(_collides(m, g, r) for r in range(m.ngeom)), m.geom(g).name
     floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
-    assert any(_collides(m, g, floor) for g in robot)
-    # the keyframe: palms welded at the home pose, robot at home
+    assert all(_collides(m, o, floor) for o in objects)
+    assert not any(_collides(m, a, b) for a in robot for b in robot)
+    # the keyframe: palms welded in the carry pose, and no robot geom inside the object but the holding hands
+    # (the rod's cross-bar and the stretcher's poles run through the palms: that is the grasp)
     assert m.nkey == 1
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     mujoco.mj_forward(m, d)
-    assert d.qpos[2] == pytest.approx(0.7837)
     assert np.abs(d.efc_pos[d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY]).max() < 1e-6
+    for r in set(robot) - holding:
+        for o in objects:
+            if m.geom_size[o].max() > 2e-3:  # unused box slots are points at the grasp
+                assert mujoco.mj_geomDistance(m, d, r, o, 0.05, None) > 0.0, (m.geom(r).name, m.geom(o).name)
+
+
+def _swing_leg(scene, seconds=1.0) -> tuple[float, float]:
+    """Native MuJoCo: robot and support body anchored in place, the left hip driven to swing the thigh up into
+    the box. Returns the smallest signed distance between the left leg and the box, and the final hip angle."""
+    m = scene.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    hip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "left_hip_pitch")
+    d.ctrl[hip] = -2.5
+    support = m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "support_free")]
+    sdof = m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "support_free")]
+    anchor = d.qpos.copy()
+    leg = _subtree_geoms(m, scene.body("left_hip_pitch_link"))
+    box = _subtree_geoms(m, scene.body("object"))[0]
+    closest = np.inf
+    for _ in range(int(seconds / m.opt.timestep)):
+        d.qpos[:7], d.qvel[:6] = anchor[:7], 0.0
+        d.qpos[support : support + 7], d.qvel[sdof : sdof + 6] = anchor[support : support + 7], 0.0
+        mujoco.mj_step(m, d)
+        closest = min(closest, *(mujoco.mj_geomDistance(m, d, g, box, 0.1, None) for g in leg))
+    return closest, float(d.qpos[m.jnt_qposadr[m.actuator_trnid[hip, 0]]])
+
+
+def test_a_leg_swung_into_the_box_is_stopped():
+    stopped, hip_stopped = _swing_leg(build_scene(SceneConfig(object="box")))
+    through, hip_through = _swing_leg(build_scene(SceneConfig(object="box", object_meets_robot=False)))
+    # without the contact the thigh swings through the box almost to its target (-2.5 rad); with it, the box
+    # stops the leg more than 0.3 rad short of that (MuJoCo's soft contact lets the 88 N m hip press a few cm in)
+    assert through < 0 and hip_through < -2.3
+    assert hip_stopped > hip_through + 0.3
+    assert stopped > -0.08
 
 
 def test_robot_alone_scene():

@@ -17,8 +17,8 @@ import torch
 from rerun.chunk import RrdReader
 
 from cola_warp.viz.cli import main
-from cola_warp.viz.rollout import save_rollout_rrd
 from cola_warp.viz.geometry import mat_to_quat_xyzw
+from cola_warp.viz.rollout import save_rollout_rrd
 
 SECONDS, DT = 0.2, 0.02
 FRAMES = round(SECONDS / DT) + 1  # the frame after the reset, then one per policy step

@@ -39,9 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     print("| | lin vel err (m/s) | yaw rate err (rad/s) | height err (m) | survival |")
     print("|---|---|---|---|---|")
     for name, r in rows.items():
-        print(
-            f"| {name} | {r['lin_vel_err']:.3f} | {r['ang_vel_err']:.3f} | {r['height_err']:.3f} | {r['survival']:.3f} |"
-        )
+        cells = " | ".join(f"{r[k]:.3f}" for k in ("lin_vel_err", "ang_vel_err", "height_err", "survival"))
+        print(f"| {name} | {cells} |")
     print(f"{result.worlds} worlds, {result.seconds:g} s, seed {args.seed}, deterministic (actor mean), no pushes")
     if args.json:
         with open(args.json, "w") as f:

@@ -115,7 +115,10 @@ class TransformerStudentModel(MLPModel):
         width = int(self.obs_dim)
         self.frames = (width - COMMAND_DIM) // POLICY_FRAME
         if self.frames * POLICY_FRAME + COMMAND_DIM != width:
-            raise ValueError(f"the transformer student reads the policy group only (width {width} is not L x 97 + 18)")
+            raise ValueError(
+                f"the transformer student reads the policy group only (width {width} is not "
+                f"L x {POLICY_FRAME} + {COMMAND_DIM})"
+            )
         self.encoder = _HistoryEncoder(self.frames, d_model, num_layers, num_heads)
         hidden = kwargs.get("hidden_dims", (512, 256, 128))
         out = self.distribution.input_dim if self.distribution is not None else output_dim
@@ -134,7 +137,8 @@ class TransformerStudentModel(MLPModel):
 
 
 class _HistoryEncoder(nn.Module):
-    """(batch, L x 97 + 18) → tokens (L frames + 1 command) → transformer → mean pool (batch, d_model)."""
+    """(batch, L x POLICY_FRAME + COMMAND_DIM) → tokens (L frames + 1 command) → transformer → mean pool
+    (batch, d_model)."""
 
     def __init__(self, frames: int, d_model: int, num_layers: int, num_heads: int) -> None:
         super().__init__()

@@ -41,7 +41,7 @@ class NativeObserver:
         quat_inv = np.zeros(4)
         mujoco.mju_negQuat(quat_inv, q[3:7])
         mujoco.mju_rotVecQuat(grav, np.array([0.0, 0.0, -1.0]), quat_inv)
-        return np.concatenate([q[7:36] - self.default, qd[6:35] * 0.05, qd[3:6] * 0.25, q[3:7], grav, last_action])
+        return np.concatenate([q[7:36] - self.default, qd[6:35] * 0.05, qd[3:6] * 0.25, grav, last_action])
 
     def __call__(self, d: mujoco.MjData, last_action: np.ndarray, command: np.ndarray) -> np.ndarray:
         f = self.frame(d, last_action)

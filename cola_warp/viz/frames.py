@@ -48,10 +48,15 @@ class FrameGatherer:
             "root_quat": w.qpos[:, 3:7],
             "goal": env.t_goal,
             "applied": env.t_applied,
-            "obj_pose": env.t_obj_pose,
-            "obj_vel": env.t_obj_vel,
+            "robot_end": env.t_carry_robot_end,
+            "human_end": env.t_carry_human_end,
+            "obj_vel": env.t_carry_com_vel,
+            "base_vel": env.t_robot_lin_vel,
+            "base_yaw_rate": env.t_robot_ang_vel[:, 2:3],
+            "support_vel": env.t_carry_support_vel,
+            "support_yaw_rate": env.t_carry_support_yaw_rate[:, None],
+            "force": env.t_carry_force,
             "terms": env.t_terms,
-            "base": env.t_base,
             "support_wrench": w.xfrc_applied[:, sb] if sb >= 0 else self._no_wrench,
         }
 

@@ -101,21 +101,20 @@ class SceneLogger:
         """Goal velocity (green), current velocity (red), applied human velocity (blue), support force (orange)."""
         base = f"{world_path(w)}/arrows"
         if self.has_object:
-            robot_end, human_end = f["obj_pose"][0], f["obj_pose"][1]
+            robot_end, human_end = f["robot_end"], f["human_end"]
             origin = (robot_end + human_end) / 2
-            axis = human_end - robot_end
-            yaw = np.arctan2(axis[1], axis[0])
-            vel = f["obj_vel"][0]
+            vel = f["obj_vel"]
+            goal = np.r_[f["goal"][0:2], 0.0]  # the carry goal is in the world frame
         else:
-            origin, yaw = f["root_pos"], geo.quat_yaw(f["root_quat"])
-            vel = f["base"][0:3]
-        goal = np.r_[geo.yaw_rotate(f["goal"][0:2], yaw), 0.0]
+            origin = f["root_pos"]
+            vel = f["base_vel"]
+            goal = np.r_[geo.yaw_rotate(f["goal"][0:2], geo.quat_yaw(f["root_quat"])), 0.0]
         self.rec.log(f"{base}/goal_velocity", rr.Arrows3D(vectors=[goal], origins=[origin], colors=[GOAL_RGBA],
                      radii=0.015))  # fmt: skip
         self.rec.log(f"{base}/object_velocity" if self.has_object else f"{base}/base_velocity",
                      rr.Arrows3D(vectors=[vel], origins=[origin], colors=[VEL_RGBA], radii=0.015))  # fmt: skip
         if self.has_object and self.support_geom >= 0:
-            applied = np.r_[geo.yaw_rotate(f["applied"][0:2], yaw), 0.0]
+            applied = np.r_[f["applied"][0:2], 0.0]
             self.rec.log(f"{base}/applied_velocity", rr.Arrows3D(vectors=[applied], origins=[human_end],
                          colors=[APPLIED_RGBA], radii=0.012))  # fmt: skip
             self.rec.log(f"{base}/support_force", rr.Arrows3D(vectors=[f["support_wrench"][0:3] * FORCE_SCALE],
@@ -135,9 +134,8 @@ class SceneLogger:
 
 def frame_metrics(f: dict[str, np.ndarray]) -> tuple[float, float, float, float]:
     """Lin./ang. velocity error, height error and interaction force of one world's frame."""
-    b, pose = f["base"], f["obj_pose"]
-    lin = float(np.linalg.norm(b[0:2] - b[13:15]))
-    ang = float(abs(b[5] - b[10]))
-    height = float(abs(pose[1, 2] - pose[0, 2]))
-    force = float(np.linalg.norm(b[11:13]))
+    lin = float(np.linalg.norm(f["base_vel"][0:2] - f["support_vel"][0:2]))
+    ang = float(abs(f["base_yaw_rate"][0] - f["support_yaw_rate"][0]))
+    height = float(abs(f["human_end"][2] - f["robot_end"][2]))
+    force = float(np.linalg.norm(f["force"][0:2]))
     return lin, ang, height, force
