@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 import torch
-from conftest import make_env
+from conftest import OBJECT_NAMES, make_env
 
 from cola_warp.kernels import observations as K_obs
 from cola_warp.tasks.config import (
@@ -161,19 +161,14 @@ def test_time_outs_apart_from_failures(scenes):
     assert not done.any() and not extras["time_outs"].any()
 
 
-LEVER_PROPS = pytest.mark.xfail(strict=True, reason=(
-    "measured, not yet mended: with the long objects (rod 1.6 m, stretcher 1.9 m, desk 1.2 m) the limp G1 tilts to "
-    "about 40 degrees and is brought back upright; the human end's height PD acts through the welded object and "
-    "the robot's arm joints as a long lever (the box, 0.6 m, lets it fall)"))  # fmt: skip
-
-
-@pytest.mark.parametrize("obj", [None, "box", *(pytest.param(o, marks=LEVER_PROPS) for o in ("rod", "stretcher",
-                                                                                            "desk"))])  # fmt: skip
+@pytest.mark.parametrize("obj", [None, *OBJECT_NAMES])
 def test_a_limp_g1_falls_within_three_seconds(obj, scenes):
     """Zero actions, no policy: the G1 cannot stand on its PD gains (ankle stiffness below m g h), and a human
-    of human strength cannot hold it up through the object: it falls alone and in every carry scene."""
+    of human strength cannot hold it up through the object: it falls alone and in every carry scene. The
+    object-dropped ending is off here (it would end the long objects' episodes while the robot goes down)."""
     cfg = stage_config("wbc", num_envs=N, resets=ResetConfig(joint_noise=0.0), pushes=PushConfig(max_force=0.0))
-    env = ColaEnv(cfg) if obj is None else make_env(obj, scene=scenes(obj))
+    keep_object = TerminationConfig(max_end_drop=10.0, max_object_tilt=3.1)
+    env = ColaEnv(cfg) if obj is None else make_env(obj, scene=scenes(obj), terminations=keep_object)
     env.reset()
     fell = torch.zeros(N, dtype=torch.bool)
     for _ in range(int(round(3.0 / env.dt))):

@@ -102,6 +102,32 @@ def test_teacher_env_serves_the_base_actions(chain):
         ColaVecEnv(env).attach_base(policy.base)
 
 
+def test_teacher_critic_starts_as_the_frozen_wbc_critic(chain):
+    """A fresh teacher's value equals the stage-1 critic's on the same observations (the residual's last layer is
+    zero), the base critic is frozen, and only the residual learns."""
+    from rsl_rl.models import MLPModel
+
+    from cola_warp.train.models import ResidualCriticModel, load_actor_state
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    wbc = str(latest(chain["wbc"]))
+    runner, env = build(TrainArgs(stage="teacher", num_envs=3, device="cpu", base=wbc), None)
+    critic = runner.alg.critic
+    assert isinstance(critic, ResidualCriticModel)
+    reference = MLPModel(env.obs, {"critic": ["policy", "critic"]}, "critic", 1, [512, 256, 128], "elu",
+                         obs_normalization=True)  # fmt: skip
+    reference.load_state_dict(load_actor_state(wbc, "critic"))
+    obs = runner.vec.get_observations()
+    with torch.no_grad():
+        torch.testing.assert_close(critic(obs), reference(obs))
+    assert not any(p.requires_grad for p in critic.base.parameters())
+    critic.train()
+    critic(obs).sum().backward()
+    assert all(p.grad is None for p in critic.base.parameters())
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in critic.mlp.parameters())
+
+
 def test_training_logs_rollouts_to_rrd(tmp_path):
     from rerun.chunk import RrdReader  # noqa: F401 - the viz tests read them back; here: files exist and are non-empty
 

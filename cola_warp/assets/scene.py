@@ -154,6 +154,7 @@ def _add_support_and_object(spec: mujoco.MjSpec, cfg: SceneConfig, obj: ObjectSp
     support.add_freejoint(name="support_free")
     support.mass = cfg.support_mass
     support.inertia = [cfg.support_inertia] * 3
+    support.ipos, support.iquat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # the controller's wrench acts at the origin
     support.explicitinertial = True
     support.add_geom(
         name="support_hands", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.06, 0, 0],

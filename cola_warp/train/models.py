@@ -20,12 +20,12 @@ GOAL_DIM = 4
 """The lower-body goal command the explicit-goal baseline estimates: vx, vy, wz, height."""
 
 
-def load_actor_state(path: str) -> dict:
-    """The actor weights of an rsl-rl checkpoint."""
+def load_actor_state(path: str, part: str = "actor") -> dict:
+    """The actor (or critic) weights of an rsl-rl checkpoint."""
     state = torch.load(path, map_location="cpu", weights_only=False)
-    if "actor_state_dict" not in state:
-        raise ValueError(f"{path} holds no actor weights (expected an rsl-rl PPO checkpoint)")
-    return state["actor_state_dict"]
+    if f"{part}_state_dict" not in state:
+        raise ValueError(f"{path} holds no {part} weights (expected an rsl-rl PPO checkpoint)")
+    return state[f"{part}_state_dict"]
 
 
 class ResidualMLPModel(MLPModel):
@@ -75,6 +75,37 @@ class ResidualMLPModel(MLPModel):
 
     def as_onnx(self, verbose: bool) -> nn.Module:
         return _ExportResidual(self)
+
+
+class ResidualCriticModel(MLPModel):
+    """The residual teacher's critic, as in the public COLA release: the frozen stage-1 critic on the groups it was
+    trained on plus a residual MLP on all critic groups whose last layer starts at zero, so the teacher's value
+    starts as the WBC's."""
+
+    def __init__(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int,
+                 base_checkpoint: str | None = None, base_groups: tuple[str, ...] = ("policy", "critic"),
+                 base_hidden_dims: tuple[int, ...] = (512, 256, 128), **kwargs) -> None:  # fmt: skip
+        super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
+        self.base = MLPModel(obs, {"base": list(base_groups)}, "base", output_dim, base_hidden_dims,
+                             kwargs.get("activation", "elu"), obs_normalization=True)  # fmt: skip
+        if base_checkpoint:
+            self.base.load_state_dict(load_actor_state(base_checkpoint, "critic"))
+        self.base.requires_grad_(False)
+        self.base.eval()
+        last = [m for m in self.mlp.modules() if isinstance(m, nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.zero_()
+
+    def train(self, mode: bool = True) -> "ResidualCriticModel":
+        super().train(mode)
+        self.base.eval()
+        return self
+
+    def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False):
+        with torch.no_grad():
+            base = self.base(obs)
+        return base + self.mlp(self.get_latent(obs))
 
 
 class GoalEstimationModel(ResidualMLPModel):

@@ -106,6 +106,8 @@ def runner_config(a: TrainArgs) -> dict:
                                       "base_checkpoint": a.base, "base_hidden_dims": HIDDEN}  # fmt: skip
             actor["distribution_cfg"] = actor["distribution_cfg"] | {"init_std": 0.3}
             actor_groups = ["policy", "privileged"]
+            critic = critic | {"class_name": "cola_warp.train.models.ResidualCriticModel", "base_checkpoint": a.base,
+                               "base_hidden_dims": HIDDEN}  # fmt: skip
         cfg.update(algorithm=ppo, actor=actor, critic=critic,
                    obs_groups={"actor": actor_groups, "critic": critic_groups})  # fmt: skip
     else:
