@@ -94,12 +94,9 @@ def test_applied_velocity_is_tracked_in_the_world_frame_with_a_yawed_object():
     # the reward: the object's centre of mass moving at the applied velocity, whatever the object's heading
     n = 1
     robot = K_state.RobotState()
-    shapes = {"lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
-              "foot_vel": (2, 3), "foot_contact": (2,), "grasp_pos": (2, 3), "grasp_quat": (2, 4)}  # fmt: skip
-    for name, shape in shapes.items():
-        dtype = K_state.RobotState.vars[name].type.dtype
-        setattr(robot, name, wp.zeros((n, *shape[:-1]) if dtype != float and dtype != wp.int32 else (n, *shape),
-                                      dtype=dtype, device="cpu"))  # fmt: skip
+    per_foot = ("foot_pos", "foot_vel", "foot_contact", "grasp_pos", "grasp_quat")
+    for name, var in K_state.RobotState.vars.items():
+        setattr(robot, name, wp.zeros((n, 2) if name in per_foot else n, dtype=var.type.dtype, device="cpu"))
     carry = K_state.CarryState()
     for name in K_state.CarryState.vars:
         dtype = K_state.CarryState.vars[name].type.dtype

@@ -234,3 +234,21 @@ def test_snapshot_restore_replays_the_same_steps(leader):
         for key in o1.keys():
             assert torch.equal(o1[key], o2[key]), key
         assert torch.equal(r1, r2) and torch.equal(d1, d2) and torch.equal(q1, q2)
+
+
+def test_teacher_policy_group_keeps_the_teachers_height_command(scenes):
+    """Distilling a follower: the student's policy group shows the nominal height, the teacher's group (its own
+    newest frames) the object's height plus the keyframe offset, as the teacher was trained."""
+    env = make_env("box", scene=scenes("box"), mode="follower", history=5, height_command="nominal")
+    env.add_teacher_policy(3)
+    for _ in range(3):
+        obs, *_ = env.step(_zero())
+    F, C = K_obs.POLICY_FRAME, K_obs.COMMAND_DIM
+    student, teacher = obs["policy"], obs["teacher_policy"]
+    assert teacher.shape == (N, 3 * F + C)
+    torch.testing.assert_close(teacher[:, : 3 * F], student[:, 2 * F : 5 * F])
+    assert torch.allclose(student[:, -C + 3], torch.full((N,), env.nominal_height))
+    torch.testing.assert_close(teacher[:, -C + 3], (env.t_carry_com[:, 2] + env.height_offset).clamp(0.45, 0.9))
+    assert torch.all(teacher[:, -C : -C + 3] == 0)
+    with pytest.raises(RuntimeError, match="before the first step"):
+        env.add_teacher_policy(3)

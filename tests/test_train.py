@@ -39,6 +39,19 @@ def test_resume_continues_iterations(chain, tmp_path):
     assert torch.load(latest(run), weights_only=False)["iter"] == 2  # 0 + 2 more iterations, numbered 1 and 2
 
 
+@pytest.mark.parametrize("stage", ["wbc", "student"])
+def test_resume_from_a_slim_checkpoint(chain, tmp_path, stage, capsys):
+    """A checkpoint without optimizer moments (as kept in git) resumes: weights and iteration continue."""
+    slim, source = tmp_path / "slim.pt", latest(chain[stage])
+    assert main(["slim", str(source), "--out", str(slim)]) == 0
+    assert "optimizer_state_dict" not in torch.load(slim, weights_only=False)
+    extra = ["--base", str(latest(chain["teacher"]))] if stage == "student" else []
+    run = tmp_path / "run"
+    assert main([stage, *COMMON, "--run-dir", str(run), "--resume", str(slim), *extra]) == 0
+    assert "no optimizer moments" in capsys.readouterr().out
+    assert torch.load(latest(run), weights_only=False)["iter"] == torch.load(source, weights_only=False)["iter"] + 2
+
+
 def test_teacher_checkpoint_is_refused_as_wbc_base(chain, tmp_path, capsys):
     base = latest(chain["teacher"])
     assert main(["teacher", *COMMON, "--run-dir", str(tmp_path), "--base", str(base)]) == 2

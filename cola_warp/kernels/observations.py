@@ -107,6 +107,13 @@ def command_tail(
 
 
 @wp.kernel
+def copy_newest_frames(policy: wp.array2d[float], skip: int, out: wp.array2d[float]):
+    """out[w, :n] = policy[w, skip:skip + n]: the newest frames of a longer history (n = out's frame columns)."""
+    w, i = wp.tid()
+    out[w, i] = policy[w, skip + i]
+
+
+@wp.kernel
 def privileged_frame(
     qpos: wp.array2d[float],
     carry: CarryState,

@@ -210,6 +210,8 @@ class ColaEnv:
         self._obs_sets = [self._obs_buffers() for _ in range(2)]
         self._obs_views = [{k: wp.from_torch(t) for k, t in td.items()} for td in self._obs_sets]
         self._cur = 0
+        self.teacher_history: int | None = None
+        self.teacher_command_view: K_obs.CommandView | None = None
 
     def _struct(self, cls, prefix: str, shapes: dict[str, tuple[int, ...]]):
         """A warp struct of per-world arrays, each a view of a torch tensor `t_<prefix>_<field>` (vector fields
@@ -223,9 +225,11 @@ class ColaEnv:
             setattr(out, name, wp.from_torch(t, dtype=dtype))
         return out
 
-    def _command_view(self) -> K_obs.CommandView:
-        """What the policy's command tail shows, by task and mode (see `K_obs.CommandView`)."""
+    def _command_view(self, height_command: str | None = None) -> K_obs.CommandView:
+        """What the policy's command tail shows, by task and mode (see `K_obs.CommandView`); `height_command`
+        overrides the config's (the teacher's view during distillation)."""
         cfg, view = self.cfg, K_obs.CommandView()
+        height_command = height_command or cfg.height_command
         carry = bool(self.has_object)
         view.show_velocity = int(not carry or cfg.mode == "leader")
         view.show_ee = int(not carry)
@@ -235,7 +239,7 @@ class ColaEnv:
         elif cfg.mode == "leader":
             view.height_source = K_obs.HEIGHT_FROM_CARRY_GOAL
         else:
-            view.height_source = K_obs.HEIGHT_FROM_OBJECT if cfg.height_command == "object" else K_obs.HEIGHT_NOMINAL
+            view.height_source = K_obs.HEIGHT_FROM_OBJECT if height_command == "object" else K_obs.HEIGHT_NOMINAL
         view.height_offset, view.nominal_height = self.height_offset, self.nominal_height
         view.height_range = wp.vec2(*WBC_HEIGHT_RANGE)
         return view
@@ -352,6 +356,12 @@ class ColaEnv:
                       outputs=[v["priv_ring"], out["privileged"]])  # fmt: skip
             wp.launch(K_obs.privileged_tail, n, inputs=[d.qpos, v["obj_mass"], v["obj_length"], v["applied"],
                       L * K_obs.PRIV_FRAME], outputs=[out["privileged"]])  # fmt: skip
+        if self.teacher_history is not None:
+            skip, frames = (L - self.teacher_history) * K_obs.POLICY_FRAME, self.teacher_history * K_obs.POLICY_FRAME
+            wp.launch(K_obs.copy_newest_frames, (n, frames), inputs=[out["policy"], skip],
+                      outputs=[out["teacher_policy"]])  # fmt: skip
+            wp.launch(K_obs.command_tail, n, inputs=[d.qpos, v["goal"], v["ee_goal"], self.carry_state.com,
+                      self.teacher_command_view, frames], outputs=[out["teacher_policy"]])  # fmt: skip
         wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, self.robot_state, self.carry_state, self.has_object,
                   v["air"], v["fresh"], self.slope], outputs=[out["critic"]])  # fmt: skip
         wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])
@@ -416,6 +426,22 @@ class ColaEnv:
     def obs_buffers(self) -> tuple[TensorDict, TensorDict]:
         """Both observation buffer sets; steps write them in turn and `obs` is the latest."""
         return self._obs_sets[0], self._obs_sets[1]
+
+    def add_teacher_policy(self, history: int, height_command: str = "object") -> None:
+        """Adds the group "teacher_policy" to both buffer sets, written by every step: the newest `history` frames of
+        the policy group and the command as the teacher saw it in its own stage (a follower teacher's height
+        entry is the object's, where the student's is nominal). Call before the first step; resets the env."""
+        if self._graphs != [None, None]:
+            raise RuntimeError("add_teacher_policy must come before the first step (the step graphs are captured)")
+        if not 1 <= history <= self.cfg.history:
+            raise ValueError(f"teacher history {history} must be between 1 and the env's {self.cfg.history}")
+        self.teacher_history = history
+        self.teacher_command_view = self._command_view(height_command)
+        width = history * K_obs.POLICY_FRAME + K_obs.COMMAND_DIM
+        for td, views in zip(self._obs_sets, self._obs_views, strict=True):
+            td["teacher_policy"] = torch.zeros(self.num_envs, width, device=self.torch_device)
+            views["teacher_policy"] = wp.from_torch(td["teacher_policy"])
+        self.reset()
 
     def add_obs_group(self, name: str, view: Callable[[TensorDict], torch.Tensor]) -> None:
         """Adds a group that is a view of the others (e.g. a shorter history), to both buffer sets."""

@@ -39,6 +39,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--onnx", required=True, help="exported policy.onnx (WBC or student)")
     r.add_argument("--seconds", type=float, default=1.0)
     r.add_argument("--seed", type=int, default=0)
+    sl = sub.add_parser("slim", help="copy a checkpoint without its optimizer moments (the form kept in git)")
+    sl.add_argument("checkpoint")
+    sl.add_argument("--out", required=True, help="where to write it")
     e = sub.add_parser("export", help="export a checkpoint to ONNX and TorchScript with metadata")
     e.add_argument("checkpoint")
     e.add_argument("--out", default=None, help="folder (default: next to the checkpoint)")
@@ -54,6 +57,11 @@ def main(argv: list[str] | None = None) -> int:
 
             for path in export_checkpoint(args.checkpoint, args.out):
                 print(path)
+            return 0
+        if args.command == "slim":
+            from cola_warp.train.checkpoints import slim
+
+            print(slim(args.checkpoint, args.out))
             return 0
         if args.command == "replay":
             from cola_warp.train.replay import replay

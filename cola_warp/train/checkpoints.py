@@ -20,6 +20,27 @@ def atomic_save(obj: dict, path: str | Path) -> None:
     os.replace(tmp, path)
 
 
+OPTIMIZER_KEYS = ("optimizer_state_dict", "rnd_optimizer_state_dict")
+
+
+def slim(path: str | Path, out: str | Path) -> Path:
+    """Writes the checkpoint without its optimizer moments (weights, normalizers, iteration, layout, RNG stay): the
+    form kept in git for resuming on a later machine. A resume from it restarts Adam's moments at zero."""
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    atomic_save({k: v for k, v in ckpt.items() if k not in OPTIMIZER_KEYS}, out)
+    return Path(out)
+
+
+def resume_parts(ckpt: dict) -> dict | None:
+    """What rsl-rl's `alg.load` should read on resume: everything (None) when the optimizer was saved, else the
+    networks and the iteration."""
+    if "optimizer_state_dict" in ckpt:
+        return None
+    parts = ("student", "teacher") if "student_state_dict" in ckpt else ("actor", "critic")
+    return {**dict.fromkeys(parts, True), "iteration": True}
+
+
 def check_layout(ckpt: dict, expected: dict, path: str, stage_from: str | None = None) -> None:
     """Raises ValueError naming the first mismatch between a checkpoint's layout and the expected one.
 

@@ -41,7 +41,10 @@ class _Checkpointing:
     def load_resume(self, path: str) -> None:
         ckpt = torch.load(path, map_location=self.device, weights_only=False)
         ck.check_layout(ckpt, self.layout, path)
-        self.alg.load(ckpt, None, True)
+        parts = ck.resume_parts(ckpt)
+        if parts is not None:
+            print(f"[{self.layout['stage']}] {path} holds no optimizer moments: Adam restarts from zero", flush=True)
+        self.alg.load(ckpt, parts, True)
         self.current_learning_iteration = ckpt["iter"] + 1
         env_rng = ck.restore_rng(ckpt["infos"]["rng"])
         self.vec.env.rng.assign(wp.array(env_rng, dtype=wp.uint32, device=self.vec.env.device))

@@ -16,8 +16,9 @@ class ColaVecEnv(VecEnv):
     """Adapts `ColaEnv` to rsl-rl 5.5: TensorDict observations, `time_outs` and `log` extras."""
 
     def __init__(self, env: ColaEnv, teacher_history: int | None = None, base_actions: bool = False):
-        """`teacher_history`: also expose the teacher's shorter-history views ("teacher_policy",
-        "teacher_privileged": the newest frames of the env's own buffers, no copies) for distillation.
+        """`teacher_history`: also expose the teacher's shorter-history groups for distillation: "teacher_policy"
+        (written by the env's step, with the command as the teacher was trained on it) and "teacher_privileged" (a
+        view of the newest frames of the env's own buffer, no copy).
 
         `base_actions`: also serve a frozen base policy's actions as the group `BASE_ACTION`, computed once
         per env step (`attach_base` gives the policy). rsl-rl stores every group with the transition, so
@@ -36,7 +37,7 @@ class ColaVecEnv(VecEnv):
             if teacher_history > env.cfg.history:
                 raise ValueError(f"teacher history {teacher_history} exceeds the env's {env.cfg.history}")
             skip = env.cfg.history - teacher_history
-            env.add_obs_group("teacher_policy", lambda td: td["policy"][:, skip * K_obs.POLICY_FRAME :])
+            env.add_teacher_policy(teacher_history)
             env.add_obs_group("teacher_privileged", lambda td: td["privileged"][:, skip * K_obs.PRIV_FRAME :])
         self.num_envs = env.num_envs
         self.num_actions = NUM_JOINTS
