@@ -1,4 +1,5 @@
-"""`python -m cola_warp.bench`: raw captured physics vs the full env step, in the same run.
+"""`python -m cola_warp.bench`: raw captured physics vs the full env step, in the same run; `--fuzz`: random and
+extreme actions, counting resets and non-finite values.
 
 Physics steps/s counts world-steps (worlds x physics steps per second). Env steps/s counts
 world-policy-steps; `ratio` = env steps/s x decimation / physics steps/s of the same scene. The raw physics
@@ -18,6 +19,7 @@ import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
 from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.cli import OneLineParser
 from cola_warp.tasks import ColaEnv, carry_config, wbc_config
 from cola_warp.world import World, WorldConfig
 
@@ -113,8 +115,37 @@ def time_breakdown(env: ColaEnv, steps: int) -> dict[str, float]:
     return out
 
 
+def fuzz(env: ColaEnv, steps: int, seed: int = 0, burst_every: int = 50, burst_share: float = 0.1) -> dict:
+    """`steps` env steps of random actions N(0, 1), and every `burst_every` steps a burst of extreme ones (±1000,
+    inf, NaN) in `burst_share` of the worlds. Counted on the device, read once at the end: world-steps, worlds reset
+    for diverging or for overflowing a contact/constraint buffer, and non-finite values seen in any observation
+    group or reward (the env must never return one)."""
+    n, dev = env.num_envs, env.torch_device
+    g = torch.Generator(device=dev).manual_seed(seed)
+    extreme = torch.tensor([1e3, -1e3, float("inf"), float("nan")], device=dev)
+    counts = torch.zeros(3, dtype=torch.int64, device=dev)  # diverged, overflow, non-finite
+    env.reset()
+    start = time.perf_counter()
+    for k in range(steps):
+        actions = torch.randn(n, 29, generator=g, device=dev)
+        if k % burst_every == 0:
+            hit = torch.rand(n, 1, generator=g, device=dev) < burst_share
+            pick = extreme[torch.randint(0, 4, (n, 29), generator=g, device=dev)]
+            actions = torch.where(hit, pick, actions)
+        obs, reward, done, _ = env.step(actions)
+        ended = done.bool()
+        counts[0] += (ended & (env.t_failures[:, 2] == 1)).sum()
+        counts[1] += (ended & (env.t_failures[:, 3] == 1)).sum()
+        counts[2] += (~torch.isfinite(reward)).sum() + sum((~torch.isfinite(v)).sum() for v in obs.values())
+    wp.synchronize_device(env.device)
+    seconds = time.perf_counter() - start
+    diverged, overflow, nonfinite = counts.tolist()
+    return {"world_steps": n * steps, "diverged_resets": diverged, "overflow_resets": overflow,
+            "non_finite_values": nonfinite, "seconds": seconds}  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = OneLineParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--num-worlds", type=int, nargs="+", default=[4], help="one or more world counts")
     p.add_argument("--objects", nargs="+", default=["none", *OBJECTS], help="'none' is the G1 alone")
@@ -122,10 +153,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--physics-only", action="store_true", help="skip the env measurement")
     p.add_argument("--breakdown", action="store_true", help="also time each stage of the env step (uncaptured)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.add_argument("--fuzz", action="store_true",
+                   help="instead: random and extreme actions in the WBC and the mixed-object teacher envs")  # fmt: skip
+    p.add_argument("--fuzz-steps", type=int, default=None,
+                   help="env steps per fuzzed env (default: 10^7 world-steps on CUDA, 200 steps on CPU)")  # fmt: skip
     p.add_argument("--compare-object-collision", action="store_true",
                    help="also time each carry scene with the object colliding with the floor only")  # fmt: skip
     args = p.parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
+    if args.fuzz:
+        return _fuzz_main(args)
     steps = args.steps or (200 if args.device.startswith("cuda") else 20)
     decimation = 4
     rows = []
@@ -163,6 +200,23 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 print(f"{'':>19}worst-world solver iterations per physics step: {iters}", flush=True)
                 for stage, ms in row.get("breakdown_ms", {}).items():
                     print(f"{'':>19}{stage:<62} {ms:8.3f} ms", flush=True)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+    return rows
+
+
+def _fuzz_main(args) -> list[dict]:
+    rows = []
+    for n in args.num_worlds:
+        steps = args.fuzz_steps or (max(10**7 // n, 1) if args.device.startswith("cuda") else 200)
+        for stage, cfg in (("wbc", wbc_config(num_envs=n, device=args.device)),
+                           ("teacher/mixed", carry_config("mixed", num_envs=n, device=args.device))):  # fmt: skip
+            row = {"env": stage, "worlds": n, **fuzz(ColaEnv(cfg), steps)}
+            rows.append(row)
+            if not args.json:
+                print(f"fuzz {stage:>13} {n:>6} worlds  {row['world_steps']:>12,} world-steps  {row['seconds']:.0f} s  "
+                      f"diverged resets {row['diverged_resets']}  overflow resets {row['overflow_resets']}  "
+                      f"non-finite values {row['non_finite_values']}", flush=True)  # fmt: skip
     if args.json:
         print(json.dumps(rows, indent=1))
     return rows

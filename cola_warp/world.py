@@ -15,6 +15,9 @@ SERIOUS_OVERFLOW = (mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ | mjw.Ove
                     | mjw.OverflowType.NARROWPHASE)  # fmt: skip
 """Overflows that flag a world as unhealthy (contacts or constraint rows were dropped)."""
 
+DIVERGED, OVERFLOWED = wp.constant(wp.int32(1)), wp.constant(wp.int32(2))
+"""Bits of `World.bad`: the state went non-finite or too fast; a contact or constraint buffer overflowed."""
+
 RandomizeHook = Callable[[wp.array], None]
 """Launches kernels that randomize the worlds flagged in the given (num_worlds,) int32 mask."""
 
@@ -84,17 +87,18 @@ def _keyframe_kernel(
 @wp.kernel
 def _health_kernel(qpos: wp.array2d[float], qvel: wp.array2d[float], overflow: wp.array[int], serious: int,
                    max_speed: float, bad: wp.array[wp.int32]):  # fmt: skip
+    """bad[w] = DIVERGED (non-finite or too fast) | OVERFLOWED (contacts or constraint rows were dropped)."""
     w = wp.tid()
     flag = wp.int32(0)
     for i in range(qpos.shape[1]):
         if not wp.isfinite(qpos[w, i]):
-            flag = wp.int32(1)
+            flag = DIVERGED
     for i in range(qvel.shape[1]):
         v = qvel[w, i]
         if not wp.isfinite(v) or wp.abs(v) > max_speed:
-            flag = wp.int32(1)
+            flag = DIVERGED
     if (overflow[w] & serious) != 0:
-        flag = wp.int32(1)
+        flag = flag | OVERFLOWED
     bad[w] = flag
 
 
@@ -119,9 +123,9 @@ class World:
         batch = {f: n for f in BATCHED_FIELDS} if scene.has_object else {}
         with wp.ScopedDevice(self.device):
             self.model = mjw.put_model(self.mjm, batch_sizes=batch)
-            # print (device printf) only the overflows that lose contacts or constraints; solver and
-            # line-search iteration limits are routine at these iteration counts
-            self.model.opt.warn_overflow = int(SERIOUS_OVERFLOW)
+            # no device prints (one per world per step would flood the terminal): worlds that lose contacts or
+            # constraint rows are flagged in `bad`, reset and counted by the env (`term_overflow`)
+            self.model.opt.warn_overflow = 0
             self.data = mjw.put_data(self.mjm, mjd, nworld=n, nconmax=nconmax, njmax=njmax)
             self.reset_mask = wp.zeros(n, dtype=wp.int32)
             self.bad = wp.zeros(n, dtype=wp.int32)

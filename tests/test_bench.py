@@ -14,3 +14,13 @@ def test_bench_rows(capsys):
     assert set(row["breakdown_ms"]) >= {"physics step", "support wrench"}
     out = capsys.readouterr().out
     assert "same states" in out and "solver iterations" in out
+
+
+def test_fuzz_counts_and_never_sees_non_finite_values(capsys):
+    """Random and extreme actions (±1000, inf, NaN): the env returns finite observations and rewards throughout."""
+    rows = bench.main(["--fuzz", "--num-worlds", "2", "--fuzz-steps", "60"])
+    assert [r["env"] for r in rows] == ["wbc", "teacher/mixed"]
+    for row in rows:
+        assert row["world_steps"] == 120 and row["non_finite_values"] == 0
+        assert row["diverged_resets"] >= 0 and row["overflow_resets"] >= 0
+    assert "non-finite values 0" in capsys.readouterr().out

@@ -315,7 +315,7 @@ def test_compute_rewards():
 
 # -- terminations ------------------------------------------------------------------------------------------
 def test_check_terminations():
-    n = 7
+    n = 8
     grav = np.tile(np.float32([0, 0, -1.0]), (n, 1))
     grav[2] = [0.9, 0, -np.sqrt(1 - 0.81)]  # fell (tilt)
     height = np.full(n, 0.7, np.float32)
@@ -326,19 +326,21 @@ def test_check_terminations():
     quat = np.tile(np.float32([0, 0, 0, 1]), (n, 1))
     carry, _ = struct(K_state.CarryState, CARRY, n, {"robot_end": np.zeros((n, 3)), "human_end": human, "quat": quat})
     bad = np.zeros(n, np.int32)
-    bad[4] = 1
-    contact = arr([0, 0, 0, 0, 0, 0, 1], wp.int32)  # world 6: a knee on the ground
-    steps = np.array([0, 0, 0, 0, 0, 99, 0], np.int32)
+    bad[4] = 1  # diverged
+    bad[7] = 2  # a buffer overflowed
+    contact = arr([0, 0, 0, 0, 0, 0, 1, 0], wp.int32)  # world 6: a knee on the ground
+    steps = np.array([0, 0, 0, 0, 0, 99, 0, 0], np.int32)
     out = [wp.zeros(n, dtype=wp.int32, device=DEV) for _ in range(3)]
-    failures = wp.zeros((n, 3), dtype=wp.int32, device=DEV)
+    failures = wp.zeros((n, 4), dtype=wp.int32, device=DEV)
     step_w = wp.array(steps, dtype=int, device=DEV)
     wp.launch(K_term.check_terminations, n, inputs=[robot, carry, arr(bad, wp.int32), contact, step_w, 100, 0.3,
               float(np.cos(1.0)), float(np.cos(0.8)), 0.35, 1], outputs=[*out, failures], device=DEV)  # fmt: skip
     term, trunc, done = (o.numpy() for o in out)
-    np.testing.assert_array_equal(term, [0, 1, 1, 1, 1, 0, 1])
-    np.testing.assert_array_equal(trunc, [0, 0, 0, 0, 0, 1, 0])
-    np.testing.assert_array_equal(done, [0, 1, 1, 1, 1, 1, 1])
-    expected = [[0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 0], [1, 0, 0]]
+    np.testing.assert_array_equal(term, [0, 1, 1, 1, 1, 0, 1, 1])
+    np.testing.assert_array_equal(trunc, [0, 0, 0, 0, 0, 1, 0, 0])
+    np.testing.assert_array_equal(done, [0, 1, 1, 1, 1, 1, 1, 1])
+    expected = [[0, 0, 0, 0], [1, 0, 0, 0], [1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 0], [1, 0, 0, 0],
+                [0, 0, 0, 1]]  # fmt: skip
     np.testing.assert_array_equal(failures.numpy(), expected)
     np.testing.assert_array_equal(step_w.numpy(), steps + 1)
     assert not contact.numpy().any()  # the contact flags are consumed

@@ -34,9 +34,45 @@ def test_each_stage_writes_checkpoints_and_logs(chain):
 
 
 def test_resume_continues_iterations(chain, tmp_path):
-    run = chain["wbc"]
+    """--max-iterations is the run's total: resuming model_0 of a 2-iteration run does iteration 1 only, and the
+    progress rows after the checkpoint are replaced, not repeated."""
+    run = tmp_path / "wbc"
+    assert main(["wbc", *COMMON, "--run-dir", str(run)]) == 0
     assert main(["wbc", *COMMON, "--run-dir", str(run), "--resume", str(run / "model_0.pt")]) == 0
-    assert torch.load(latest(run), weights_only=False)["iter"] == 2  # 0 + 2 more iterations, numbered 1 and 2
+    assert torch.load(latest(run), weights_only=False)["iter"] == 1
+    rows = [json.loads(line)["it"] for line in (run / "progress.jsonl").read_text().splitlines()]
+    assert rows == [1, 2]
+
+
+def test_kill_and_resume(tmp_path):
+    """SIGKILL mid-run, resume from the newest checkpoint: every checkpoint loads, the count goes on, and
+    progress.jsonl holds each iteration once, in order."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from cola_warp.train.checkpoints import read
+
+    run = tmp_path / "wbc"
+    args = ["wbc", "--num-envs", "4", "--device", "cpu", "--save-interval", "2", "--run-dir", str(run)]
+    proc = subprocess.Popen([sys.executable, "-m", "cola_warp.train", *args, "--max-iterations", "200"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    deadline = time.monotonic() + 300
+    while not (run / "model_6.pt").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, "the run ended or stalled before model_6"
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    newest = latest(run)
+    killed_at = read(newest)["iter"]
+    assert main([*args, "--max-iterations", str(killed_at + 4), "--resume", str(newest)]) == 0
+    for ckpt in run.glob("model_*.pt"):
+        assert "actor_state_dict" in read(ckpt), ckpt
+    assert read(latest(run))["iter"] == killed_at + 3
+    rows = [json.loads(line)["it"] for line in (run / "progress.jsonl").read_text().splitlines()]
+    assert rows == list(range(1, killed_at + 5))
 
 
 @pytest.mark.parametrize("stage", ["wbc", "student"])
@@ -47,7 +83,8 @@ def test_resume_from_a_slim_checkpoint(chain, tmp_path, stage, capsys):
     assert "optimizer_state_dict" not in torch.load(slim, weights_only=False)
     extra = ["--base", str(latest(chain["teacher"]))] if stage == "student" else []
     run = tmp_path / "run"
-    assert main([stage, *COMMON, "--run-dir", str(run), "--resume", str(slim), *extra]) == 0
+    total = str(torch.load(source, weights_only=False)["iter"] + 3)  # two more iterations
+    assert main([stage, *COMMON, "--max-iterations", total, "--run-dir", str(run), "--resume", str(slim), *extra]) == 0
     assert "no optimizer moments" in capsys.readouterr().out
     assert torch.load(latest(run), weights_only=False)["iter"] == torch.load(source, weights_only=False)["iter"] + 2
 
@@ -215,3 +252,77 @@ def test_vanilla_mlp_starts_from_the_wbc_weights(chain, tmp_path):
 def test_baseline_of_another_stage_is_refused(capsys):
     assert main(["wbc", *COMMON, "--baseline", "transformer"]) == 2
     assert "belongs to the student stage" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def bad_files(chain, tmp_path_factory) -> dict[str, str]:
+    root = tmp_path_factory.mktemp("bad")
+    files = {"missing": root / "missing.pt", "empty": root / "empty.pt", "text": root / "text.pt",
+             "truncated": root / "truncated.pt", "empty_dict": root / "empty_dict.pt"}  # fmt: skip
+    files["empty"].write_bytes(b"")
+    files["text"].write_text("this is not a checkpoint\n")
+    data = latest(chain["wbc"]).read_bytes()
+    files["truncated"].write_bytes(data[: len(data) // 2])
+    torch.save({}, files["empty_dict"])
+    return {k: str(v) for k, v in files.items()}
+
+
+BAD_FILES = ("missing", "empty", "text", "truncated", "empty_dict")
+
+
+def _bad_cases():
+    cases = [
+        ("train", ["wbc", "--save-interval", "0"]),
+        ("train", ["wbc", "--max-iterations", "-5"]),
+        ("train", ["wbc", "--max-iterations", "0"]),
+        ("train", ["wbc", "--history", "0"]),
+        ("train", ["wbc", "--history", "-3"]),
+        ("train", ["wbc", "--num-envs", "0"]),
+        ("train", ["wbc", "--device", "tpu"]),
+        ("train", ["wbc", "--mode", "sideways"]),
+        ("train", ["teacher", "--object", "piano", "--base", "{wbc}"]),
+        ("train", ["teacher"]),  # no --base
+        ("train", ["teacher", "--base", "{teacher}"]),  # wrong stage
+        ("train", ["student", "--base", "{wbc}"]),  # wrong stage
+        ("train", ["wbc", "--resume", "{teacher}"]),  # wrong stage
+        ("train", ["wbc", "--resume", "{wbc}", "--max-iterations", "1"]),  # already past the total
+        ("train", ["replay", "--onnx", "{text}"]),
+        ("train", ["replay", "--onnx", "{missing}"]),
+        ("train", ["replay", "--onnx", "{empty}"]),
+        ("train", ["slim", "{missing}", "--out", "{missing}.slim"]),
+        ("train", ["bogus"]),
+        ("viz", ["--checkpoint", "{wbc}", "--stage", "teacher"]),
+        ("viz", ["--object", "piano"]),
+        ("viz", ["--num-worlds", "0"]),
+        ("eval", ["wbc", "--checkpoint", "{text}"]),
+        ("eval", ["wbc", "--checkpoint", "{wbc}", "--num-envs", "0"]),
+    ]
+    for bad in BAD_FILES:
+        cases += [("train", ["export", "{%s}" % bad]), ("train", ["wbc", "--resume", "{%s}" % bad]),
+                  ("train", ["teacher", "--base", "{%s}" % bad]), ("train", ["student", "--base", "{%s}" % bad]),
+                  ("viz", ["--checkpoint", "{%s}" % bad]), ("eval", ["wbc", "--checkpoint", "{%s}" % bad])]  # fmt: skip
+    return cases
+
+
+@pytest.mark.parametrize(("tool", "argv"), _bad_cases(), ids=lambda x: x if isinstance(x, str) else " ".join(x))
+def test_bad_input_is_one_line_and_exit_2(tool, argv, chain, bad_files, tmp_path, capsys):
+    from cola_warp.eval.__main__ import main as eval_main
+    from cola_warp.viz.cli import main as viz_main
+
+    names = {"wbc": str(latest(chain["wbc"])), "teacher": str(latest(chain["teacher"])), **bad_files}
+    argv = [a.format(**names) for a in argv]
+    # safe defaults first, the case's own arguments after them (argparse keeps the last value)
+    stage = tool == "train" and argv[0] in ("wbc", "teacher", "student")
+    common = {"train": ["--num-envs", "2", "--device", "cpu", "--max-iterations", "1", "--run-dir",
+                        str(tmp_path / "run")] if stage else [],
+              "viz": ["--save", str(tmp_path / "x.rrd"), "--seconds", "0.1"], "eval": ["--seconds", "0.1"]}[tool]  # fmt: skip
+    entry = {"train": main, "viz": viz_main, "eval": eval_main}[tool]
+    split = 0 if tool == "viz" else 1  # after the subcommand
+    try:
+        code = entry(argv[:split] + common + argv[split:])
+    except SystemExit as exit_:
+        code = exit_.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert len(err.splitlines()) == 1 and err.startswith("error: "), err
+    assert "Traceback" not in err

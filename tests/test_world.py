@@ -91,6 +91,20 @@ def test_health_flags_nan(worlds):
     assert w.bad_worlds.tolist() == [0, 0]
 
 
+def test_overflow_is_flagged_without_device_prints(scene, capfd):
+    """A world whose constraint buffer is too small for the scene is flagged (bit 2 of `bad`), and MJWarp prints
+    nothing (a print per world per step floods the terminal on thousands of worlds)."""
+    w = World(scene, WorldConfig(num_worlds=2, njmax=58))  # exactly the keyframe's rows: any new contact overflows
+    w.reset()
+    capfd.readouterr()
+    flagged = torch.zeros(2, dtype=torch.bool)
+    for _ in range(60):
+        w.step()
+        flagged |= (w.bad_worlds & 2) != 0
+    assert flagged.all()
+    assert "overflow" not in capfd.readouterr().out
+
+
 def test_bad_inputs(scene):
     with pytest.raises(ValueError, match="unknown device 'tpu'"):
         check_device("tpu")

@@ -1,18 +1,18 @@
 """`python -m cola_warp.eval wbc --checkpoint CKPT`: stage-1 tracking from a deterministic rollout."""
 
-import argparse
 import json
 import sys
 from dataclasses import asdict
 
 import warp as wp
 
+from cola_warp.cli import OneLineParser
 from cola_warp.eval.wbc import evaluate_tracking, reference, wbc_env
 from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m cola_warp.eval", description=__doc__)
+    p = OneLineParser(prog="python -m cola_warp.eval", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     w = sub.add_parser("wbc", help="stage-1 command tracking and survival, against a robot that stands still")
     w.add_argument("--checkpoint", required=True, help="WBC rsl-rl checkpoint (.pt) or its ONNX export")

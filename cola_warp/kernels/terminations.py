@@ -44,7 +44,8 @@ def check_terminations(
     done: wp.array[wp.int32],
     failures: wp.array2d[wp.int32],
 ):
-    """failures[w] = (fell, object lost, diverged) flags; min_up = cos(max tilt) of the pelvis."""
+    """failures[w] = (fell, object lost, diverged, overflowed) flags; min_up = cos(max tilt) of the pelvis;
+    bad[w] = the world's health bits (1: non-finite or too fast, 2: a contact or constraint buffer overflowed)."""
     w = wp.tid()
     steps = step_count[w] + 1
     step_count[w] = steps
@@ -55,11 +56,13 @@ def check_terminations(
         up = wp.quat_rotate(carry.quat[w], wp.vec3(0.0, 0.0, 1.0))
         drop = carry.human_end[w][2] - carry.robot_end[w][2]
         lost = up[2] < min_obj_up or wp.abs(drop) > max_drop
-    diverged = bad[w] != 0
+    diverged = (bad[w] & 1) != 0
+    overflowed = (bad[w] & 2) != 0
     failures[w, 0] = wp.where(fell, 1, 0)
     failures[w, 1] = wp.where(lost, 1, 0)
     failures[w, 2] = wp.where(diverged, 1, 0)
-    term = fell or lost or diverged
+    failures[w, 3] = wp.where(overflowed, 1, 0)
+    term = fell or lost or diverged or overflowed
     trunc = (not term) and steps >= max_steps
     terminated[w] = wp.where(term, 1, 0)
     truncated[w] = wp.where(trunc, 1, 0)

@@ -36,7 +36,7 @@ DEVIATION_GROUPS = {K_rew.DEV_HIP: ("hip_yaw", "hip_roll", "shoulder_pitch", "el
 """Joint-name fragments of each joint-deviation term (the release's); hip pitch, knee, ankle and shoulder roll
 are in none, so the WBC may squat and swing its arms' roll freely."""
 METRIC_NAMES = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force")
-FAILURE_NAMES = ("fell", "object_lost", "diverged")
+FAILURE_NAMES = ("fell", "object_lost", "diverged", "overflow")
 WBC_HEIGHT_RANGE = CommandConfig().height
 """The WBC's height command range: the carry env's height commands are clamped into it."""
 
@@ -150,7 +150,7 @@ class ColaEnv:
         self.t_ep_sums, self.t_ep_done_sums = z(n, K_rew.NUM_TERMS), z(n, K_rew.NUM_TERMS)
         self.t_metric_sums, self.t_metrics_done = z(n, K_met.NUM_METRICS), z(n, K_met.NUM_METRICS)
         self.t_terminated, self.t_truncated = z(n, dtype=torch.int32), z(n, dtype=torch.int32)
-        self.t_failures = z(n, 3, dtype=torch.int32)
+        self.t_failures = z(n, len(FAILURE_NAMES), dtype=torch.int32)
         num_stats = K_rew.NUM_TERMS + K_met.NUM_METRICS + len(FAILURE_NAMES) + 1
         self.t_step_sums, self.t_stats = z(num_stats), z(num_stats)
         self.t_body_contact = z(n, dtype=torch.int32)

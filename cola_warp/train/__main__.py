@@ -1,4 +1,5 @@
-"""`python -m cola_warp.train {wbc,teacher,student,export}`: the three COLA stages on rsl-rl.
+"""`python -m cola_warp.train {wbc,teacher,student,replay,slim,export}`: the three COLA stages on rsl-rl, sim-to-sim
+replay of an export, slim checkpoints for git, and export.
 
 Multi-GPU: `torchrun --nproc_per_node=N -m cola_warp.train <stage> ...` runs one rank per GPU, each
 with --num-envs worlds of its own; rsl-rl averages the gradients and only rank 0 writes the run folder.
@@ -10,11 +11,12 @@ from pathlib import Path
 
 import warp as wp
 
+from cola_warp.cli import OneLineParser
 from cola_warp.train.stages import BASELINES, STAGES, TrainArgs
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m cola_warp.train", description=__doc__)
+    p = OneLineParser(prog="python -m cola_warp.train", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     for stage in STAGES:
         s = sub.add_parser(stage, help=f"train the {stage} stage")
@@ -23,12 +25,13 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--terrain", choices=["flat", "slope"], default="flat")
         s.add_argument("--num-envs", type=int, default=4096, help="worlds per rank (per GPU under torchrun)")
         s.add_argument("--device", default="cuda")
-        s.add_argument("--max-iterations", type=int, default=1500)
+        s.add_argument("--max-iterations", type=int, default=1500,
+                       help="total iterations of the run (a resumed run stops at the same count)")  # fmt: skip
         s.add_argument("--history", type=int, default=None, help="default 10 (25 for the student)")
         s.add_argument("--seed", type=int, default=0)
         s.add_argument("--base", default=None, help="previous stage checkpoint (teacher: WBC; student: teacher)")
         s.add_argument("--baseline", choices=BASELINES, default="none")
-        s.add_argument("--resume", default=None, help="checkpoint of this stage to continue from")
+        s.add_argument("--resume", default=None, help="checkpoint of this stage to go on from")
         s.add_argument("--run-dir", default=None, help="default runs/<stage>")
         s.add_argument("--save-interval", type=int, default=50)
         s.add_argument("--torch-compile", default=None, help="rsl-rl torch_compile_mode")

@@ -20,13 +20,33 @@ def atomic_save(obj: dict, path: str | Path) -> None:
     os.replace(tmp, path)
 
 
+def first_line(err: BaseException) -> str:
+    """`Type: first line of the message` of an exception."""
+    lines = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {lines[0]}" if lines else type(err).__name__
+
+
+def read(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """A checkpoint's dict; a missing, empty, truncated, text or otherwise unreadable file is a one-line ValueError."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"checkpoint {path} not found")
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    except Exception as err:  # noqa: BLE001 - whatever torch raises for a bad file, the user gets one line
+        raise ValueError(f"cannot read checkpoint {path}: {first_line(err)}") from None
+    if not isinstance(ckpt, dict):
+        raise ValueError(f"checkpoint {path} holds a {type(ckpt).__name__}, not a training checkpoint")
+    return ckpt
+
+
 OPTIMIZER_KEYS = ("optimizer_state_dict", "rnd_optimizer_state_dict")
 
 
 def slim(path: str | Path, out: str | Path) -> Path:
     """Writes the checkpoint without its optimizer moments (weights, normalizers, iteration, layout, RNG stay): the
     form kept in git for resuming on a later machine. A resume from it restarts Adam's moments at zero."""
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    ckpt = read(path)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     atomic_save({k: v for k, v in ckpt.items() if k not in OPTIMIZER_KEYS}, out)
     return Path(out)

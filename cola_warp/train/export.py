@@ -7,6 +7,7 @@ from pathlib import Path
 import onnx
 import torch
 
+from cola_warp.train.checkpoints import read
 from cola_warp.train.runner import build
 from cola_warp.train.stages import TrainArgs
 
@@ -35,8 +36,9 @@ def metadata(env, args: TrainArgs, obs_groups: list[str]) -> dict:
 def export_checkpoint(checkpoint: str | Path, out: str | Path | None = None) -> list[Path]:
     """Writes policy.pt (TorchScript), policy.onnx and policy.json next to the checkpoint (or into `out`)."""
     checkpoint = Path(checkpoint)
-    if not checkpoint.exists():
-        raise FileNotFoundError(f"checkpoint {checkpoint} not found")
+    ckpt = read(checkpoint)
+    if "infos" not in ckpt or "layout" not in (ckpt["infos"] or {}):
+        raise ValueError(f"{checkpoint} is not a cola_warp checkpoint (no layout recorded)")
     args = _args_of(checkpoint)
     runner, env = build(args, None)
     runner.load(str(checkpoint), {"actor": True, "student": True, "teacher": True}, strict=True, map_location="cpu")

@@ -13,6 +13,7 @@ from tensordict import TensorDict
 from torch import nn
 
 from cola_warp.kernels.observations import COMMAND_DIM, POLICY_FRAME
+from cola_warp.train.checkpoints import read
 
 BASE_ACTION = "base_action"
 """Observation group holding the frozen base's actions, when the VecEnv serves them (residual teacher)."""
@@ -22,7 +23,7 @@ GOAL_DIM = 4
 
 def load_actor_state(path: str, part: str = "actor") -> dict:
     """The actor (or critic) weights of an rsl-rl checkpoint."""
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = read(path)
     if f"{part}_state_dict" not in state:
         raise ValueError(f"{path} holds no {part} weights (expected an rsl-rl PPO checkpoint)")
     return state[f"{part}_state_dict"]

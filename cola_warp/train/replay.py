@@ -20,12 +20,18 @@ import torch
 from cola_warp.kernels import observations as K_obs
 from cola_warp.tasks.config import ResetConfig, stage_config
 from cola_warp.tasks.env import NUM_JOINTS, ColaEnv
+from cola_warp.train.checkpoints import first_line
 
 
 def read_metadata(path: str | Path) -> dict:
-    """The metadata `export` wrote into the ONNX file."""
-    model = onnx.load(str(path))
-    return {p.key: json.loads(p.value) for p in model.metadata_props}
+    """The metadata `export` wrote into the ONNX file (a missing or unreadable file is a one-line ValueError)."""
+    if not Path(path).is_file():
+        raise ValueError(f"ONNX file {path} not found")
+    try:
+        model = onnx.load(str(path))
+        return {p.key: json.loads(p.value) for p in model.metadata_props}
+    except Exception as err:  # noqa: BLE001 - protobuf and json errors alike: one line
+        raise ValueError(f"cannot read ONNX file {path}: {first_line(err)}") from None
 
 
 class NativeObserver:
@@ -52,6 +58,8 @@ class NativeObserver:
 def replay(onnx_path: str | Path, seconds: float = 1.0, seed: int = 0, device: str = "cpu") -> dict:
     """Runs both rollouts; returns per-step errors and their summary."""
     meta = read_metadata(onnx_path)
+    if "stage" not in meta:
+        raise ValueError(f"{onnx_path} carries no cola_warp metadata (`python -m cola_warp.train export` writes it)")
     if meta.get("obs_groups") != ["policy"]:
         raise ValueError(f"{onnx_path} reads {meta.get('obs_groups')}; only proprioceptive policies (WBC, student) "
                          "can be replayed in native MuJoCo")  # fmt: skip

@@ -39,7 +39,7 @@ class _Checkpointing:
         ck.atomic_save(saved, path)
 
     def load_resume(self, path: str) -> None:
-        ckpt = torch.load(path, map_location=self.device, weights_only=False)
+        ckpt = ck.read(path, map_location=self.device)
         ck.check_layout(ckpt, self.layout, path)
         parts = ck.resume_parts(ckpt)
         if parts is not None:
@@ -67,6 +67,8 @@ class _Checkpointing:
         log["episode_length"] = statistics.mean(lg.lenbuffer) if len(lg.lenbuffer) else float("nan")
         track = "  ".join(f"{k}={log[k]:.3f}" for k in ("rew_track_lin_vel", "rew_obj_lin_vel", "metric_lin_vel_err",
                           "metric_ang_vel_err", "metric_height_err") if k in log)  # fmt: skip
+        failed = "  ".join(f"{k}={log[k]:.3f}" for k in ("term_diverged", "term_overflow") if log.get(k, 0.0) > 0)
+        track = f"{track}  {failed}" if failed else track
         print(f"[{self.layout['stage']}] it {it + 1}/{total}  {fps:,.0f} steps/s  collect {kw['collect_time']:.2f}s  "
               f"learn {kw['learn_time']:.2f}s  reward {reward:.3f}  ep_len {log['episode_length']:.0f}  {track}  "
               f"std {log['action_std']:.2f}  eta {eta:.0f}s", flush=True)  # fmt: skip
@@ -110,12 +112,12 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     env = ColaEnv(task_config(a))
     teacher_hist = None
     if a.stage == "student":
-        base = torch.load(a.base, map_location="cpu", weights_only=False)
+        base = ck.read(a.base)
         ck.check_layout(base, {}, a.base, stage_from="teacher")
         teacher_hist = base["infos"]["layout"]["history"]
         a = replace(a, teacher_model=base["infos"]["actor_cfg"]["class_name"])
     elif a.stage == "teacher":
-        ck.check_layout(torch.load(a.base, map_location="cpu", weights_only=False), {}, a.base, stage_from="wbc")
+        ck.check_layout(ck.read(a.base), {}, a.base, stage_from="wbc")
     residual = a.stage == "teacher" and a.baseline == "none"
     vec = ColaVecEnv(env, teacher_history=teacher_hist, base_actions=residual)
     cfg = runner_config(a)
@@ -146,6 +148,15 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     return runner, env
 
 
+def _drop_rows_after(progress: Path, iteration: int) -> None:
+    """Keeps the rows of iterations 1..`iteration` (those the resumed checkpoint had done), atomically."""
+    rows = [line for line in progress.read_text().splitlines() if line.strip()]
+    kept = [line for line in rows if json.loads(line)["it"] <= iteration]
+    tmp = progress.with_suffix(".tmp")
+    tmp.write_text("".join(line + "\n" for line in kept))
+    tmp.replace(progress)
+
+
 def _fuse_adam(alg) -> None:
     """rsl-rl's Adam as CUDA's fused kernel: the same update in one launch per step instead of a dozen."""
     opt = alg.optimizer
@@ -156,13 +167,21 @@ def _fuse_adam(alg) -> None:
 
 def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None, rrd_every: int = 0,
           rrd_seconds: float = 4.0) -> Path | None:  # fmt: skip
-    """Runs `a.max_iterations` iterations (after a resumed count); returns the final checkpoint path.
+    """Runs the stage until `a.max_iterations` iterations in all (a resumed run continues its count; rows of
+    `progress.jsonl` after the resumed checkpoint are dropped); returns the final checkpoint path.
 
     `rrd_every` > 0 logs world 0's rollout to `rollout_<it>.rrd` in the run folder every that many iterations."""
     runner, _ = build(a, run_dir, rrd_every, rrd_seconds)
     if resume:
         runner.load_resume(resume)
+    done = runner.current_learning_iteration
+    remaining = a.max_iterations - done
+    if remaining < 1:
+        raise ValueError(f"{resume} is at iteration {done}; --max-iterations {a.max_iterations} is the run's total "
+                         "and is already reached")  # fmt: skip
+    if resume and runner.progress_file and runner.progress_file.exists():
+        _drop_rows_after(runner.progress_file, done)
     start = time.time()
-    runner.learn(a.max_iterations)
-    print(f"[{a.stage}] {a.max_iterations} iterations in {time.time() - start:.1f}s", flush=True)
+    runner.learn(remaining)
+    print(f"[{a.stage}] {remaining} iterations in {time.time() - start:.1f}s ({a.max_iterations} in all)", flush=True)
     return ck.latest(run_dir) if run_dir else None

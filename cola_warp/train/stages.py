@@ -26,7 +26,7 @@ class TrainArgs:
     device: str = "cuda"
     """"cuda", "cuda:N" or "cpu"."""
     max_iterations: int = 1500
-    """PPO / distillation iterations to run now (on top of a resumed count)."""
+    """Total PPO / distillation iterations of the run (a resumed run stops at the same count)."""
     history: int | None = None
     """Observation history (default 10; 25 for the student)."""
     seed: int = 0
@@ -47,6 +47,11 @@ class TrainArgs:
     """Student stage: the teacher's model class, read from its checkpoint."""
 
     def __post_init__(self) -> None:
+        for name in ("num_envs", "max_iterations", "save_interval", "steps_per_env"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if self.history is not None and self.history < 1:
+            raise ValueError(f"history must be at least 1 frame, got {self.history}")
         if self.stage not in STAGES:
             raise ValueError(f"unknown stage {self.stage!r}; choose one of {list(STAGES)}")
         if self.baseline not in BASELINES:

@@ -8,6 +8,7 @@ import rerun as rr
 import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
+from cola_warp.cli import OneLineParser
 from cola_warp.tasks import ColaEnv
 from cola_warp.tasks.config import STAGES
 from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
@@ -22,11 +23,13 @@ OBJECT_CHOICES = (*OBJECTS, "mixed")
 def parser() -> argparse.ArgumentParser:
     """The CLI's arguments."""
     about = "Stream rollouts of the carry env to Rerun (native viewer with a display, else the web viewer)."
-    p = argparse.ArgumentParser(prog="python -m cola_warp.viz", description=about)
+    p = OneLineParser(prog="python -m cola_warp.viz", description=about)
     p.add_argument("--checkpoint", help="rsl-rl .pt or exported .onnx (default: the shipped policy, else zeros)")
-    p.add_argument("--stage", choices=STAGES, default="teacher", help="wbc: robot alone; teacher/student: carry")
+    p.add_argument("--stage", choices=STAGES, default=None,
+                   help="wbc: robot alone; teacher/student: carry (default teacher, or the checkpoint's)")  # fmt: skip
     p.add_argument("--object", choices=OBJECT_CHOICES, default="box", help="carried object (carry stages)")
-    p.add_argument("--mode", choices=("follower", "leader"), default="leader", help="goal hidden or given")
+    p.add_argument("--mode", choices=("follower", "leader"), default=None,
+                   help="goal hidden or given (default leader, or the checkpoint's)")  # fmt: skip
     p.add_argument("--terrain", choices=("flat", "slope"), default="flat")
     p.add_argument("--num-worlds", type=int, default=2, help="worlds simulated and logged")
     p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds to roll out")
@@ -73,7 +76,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         # a training checkpoint knows its stage, mode and history: the env is built to match it
         layout = checkpoint_layout(args.checkpoint) if args.checkpoint else None
-        stage, mode = (layout["stage"], layout["mode"]) if layout else (args.stage, args.mode)
+        for key in ("stage", "mode"):
+            asked = getattr(args, key)
+            if layout and asked is not None and asked != layout[key]:
+                return _fail(f"--{key} {asked} conflicts with the checkpoint's {key} {layout[key]!r}; drop --{key}")
+        stage = layout["stage"] if layout else args.stage or "teacher"
+        mode = layout["mode"] if layout else args.mode or "leader"
         history = layout["history"] if layout else None
         cfg = make_config(stage, args.object, args.terrain, mode, args.num_worlds, args.device, args.seed, history)
         env = ColaEnv(cfg)

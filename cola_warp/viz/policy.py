@@ -10,6 +10,7 @@ from tensordict import TensorDict
 
 from cola_warp.tasks import ColaEnv
 from cola_warp.tasks.env import NUM_JOINTS
+from cola_warp.train.checkpoints import first_line, read
 
 Policy = Callable[[TensorDict], torch.Tensor]
 """Observations (the env's TensorDict) -> actions (num_envs, 29)."""
@@ -25,12 +26,6 @@ OBS_GROUPS: dict[str, tuple[tuple[str, ...], ...]] = {
 
 class PolicyError(Exception):
     """A checkpoint that cannot be found, read or run against this env (the message is one line)."""
-
-
-def _first_line(err: BaseException) -> str:
-    """`Type: first line of the message` of an exception."""
-    lines = str(err).strip().splitlines()
-    return f"{type(err).__name__}: {lines[0]}" if lines else type(err).__name__
 
 
 def zero_policy(env: ColaEnv) -> Policy:
@@ -73,20 +68,20 @@ def checkpoint_layout(path: str | Path) -> dict | None:
         keys = ("stage", "mode", "history")
         return {k: json.loads(meta[k]) for k in keys} if all(k in meta for k in keys) else None
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception:  # noqa: BLE001 - load_pt reports unreadable files
+        ckpt = read(path)
+    except ValueError:  # load_pt reports unreadable files
         return None
-    infos = ckpt.get("infos") if isinstance(ckpt, dict) else None
+    infos = ckpt.get("infos")
     return infos.get("layout") if isinstance(infos, dict) else None
 
 
 def load_pt(path: Path, env: ColaEnv, stage: str) -> Policy:
     """A cola_warp training checkpoint: its actor (or student) rebuilt from the recorded config, deterministic."""
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # noqa: BLE001 - any unreadable file is a one-line error
-        raise PolicyError(f"cannot read checkpoint {path}: {_first_line(err)}") from None
-    infos = ckpt.get("infos") if isinstance(ckpt, dict) else None
+        ckpt = read(path)
+    except ValueError as err:
+        raise PolicyError(str(err)) from None
+    infos = ckpt.get("infos")
     if not isinstance(infos, dict) or "actor_cfg" not in infos:
         raise PolicyError(f"checkpoint {path} is not a cola_warp training checkpoint (no actor config recorded)")
     groups = list(infos["actor_obs_groups"])
@@ -99,7 +94,7 @@ def load_pt(path: Path, env: ColaEnv, stage: str) -> Policy:
         model = cls(env.obs, {"actor": groups}, "actor", NUM_JOINTS, **kwargs)
         model.load_state_dict(ckpt[infos["actor_key"]])
     except (RuntimeError, KeyError, ValueError) as err:
-        raise PolicyError(f"checkpoint {path} does not fit this env: {_first_line(err)}") from None
+        raise PolicyError(f"checkpoint {path} does not fit this env: {first_line(err)}") from None
     model = model.to(env.torch_device).eval()
 
     def policy(obs: TensorDict) -> torch.Tensor:
@@ -118,7 +113,7 @@ def load_onnx(path: Path, env: ColaEnv, stage: str) -> Policy:
     try:
         sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     except Exception as err:  # noqa: BLE001
-        raise PolicyError(f"cannot load ONNX policy {path}: {_first_line(err)}") from None
+        raise PolicyError(f"cannot load ONNX policy {path}: {first_line(err)}") from None
     inp = sess.get_inputs()[0]
     width, batch = inp.shape[-1], inp.shape[0]
     if not isinstance(width, int):
@@ -159,7 +154,7 @@ def _check_output(policy: Policy, env: ColaEnv, path: Path) -> None:
     except PolicyError:
         raise
     except Exception as err:  # noqa: BLE001
-        raise PolicyError(f"policy {path} failed on the env's observations: {_first_line(err)}") from None
+        raise PolicyError(f"policy {path} failed on the env's observations: {first_line(err)}") from None
     if tuple(actions.shape) != (env.num_envs, NUM_JOINTS):
         raise PolicyError(f"policy {path} returned actions of shape {tuple(actions.shape)}, "
                           f"expected ({env.num_envs}, {NUM_JOINTS})")  # fmt: skip

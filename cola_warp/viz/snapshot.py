@@ -1,7 +1,6 @@
 """`python -m cola_warp.viz.snapshot --out docs/`: a PNG of each object held in the carry keyframe, rendered
 headless by MuJoCo (set MUJOCO_GL=egl without a display), every geom group shown, side and front views."""
 
-import argparse
 import os
 from pathlib import Path
 
@@ -10,6 +9,7 @@ import numpy as np
 
 from cola_warp.assets.objects import OBJECTS
 from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.cli import OneLineParser
 
 
 def render_keyframe(obj: str, width: int = 480, height: int = 360) -> np.ndarray:
@@ -33,7 +33,7 @@ def render_keyframe(obj: str, width: int = 480, height: int = 360) -> np.ndarray
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(prog="python -m cola_warp.viz.snapshot", description=__doc__)
+    p = OneLineParser(prog="python -m cola_warp.viz.snapshot", description=__doc__)
     p.add_argument("--out", default="docs", help="folder for keyframe_<object>.png")
     args = p.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
