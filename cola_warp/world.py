@@ -24,6 +24,8 @@ RandomizeHook = Callable[[wp.array], None]
 BATCHED_FIELDS = ("body_mass", "body_inertia", "body_ipos", "body_pos", "geom_size", "geom_pos", "geom_rbound",
                   "geom_aabb", "jnt_pos")  # fmt: skip
 """Model fields given one row per world when the scene carries an object (mass and size randomization)."""
+RANDOMIZED_FIELDS = ("geom_friction", "body_mass", "body_inertia", "body_ipos", "actuator_gainprm", "actuator_biasprm")
+"""Model fields given one row per world when the physics is randomized."""
 
 
 @dataclass(frozen=True)
@@ -44,6 +46,8 @@ class WorldConfig:
     """Capture `step()` and `reset()` as graphs (False runs kernel by kernel, for debugging)."""
     max_speed: float = 1e3
     """A world whose |qvel| exceeds this (or that is non-finite) is flagged as diverged."""
+    batched_fields: tuple[str, ...] = ()
+    """Model fields given one row per world besides the object's (domain randomization)."""
 
 
 def check_device(device: str) -> str:
@@ -120,7 +124,9 @@ class World:
         mjd = mujoco.MjData(self.mjm)
         mujoco.mj_resetDataKeyframe(self.mjm, mjd, 0)
         mujoco.mj_forward(self.mjm, mjd)
-        batch = {f: n for f in BATCHED_FIELDS} if scene.has_object else {}
+        self.batched = tuple(dict.fromkeys((*(BATCHED_FIELDS if scene.has_object else ()), *cfg.batched_fields)))
+        """Model fields with one row per world."""
+        batch = dict.fromkeys(self.batched, n)
         with wp.ScopedDevice(self.device):
             self.model = mjw.put_model(self.mjm, batch_sizes=batch)
             # no device prints (one per world per step would flood the terminal): worlds that lose contacts or

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from cola_warp.assets.scene import SceneConfig, build_scene
-from cola_warp.tasks.config import CommandConfig, ResetConfig, carry_config
+from cola_warp.tasks.config import CommandConfig, RandomizationConfig, ResetConfig, carry_config
 from cola_warp.tasks.env import ColaEnv
 
 OBJECT_NAMES = ("rod", "box", "stretcher", "desk")
@@ -29,10 +29,11 @@ def hold_commands(height: float) -> CommandConfig:
 
 
 def make_env(obj="box", num_envs=2, scene=None, **overrides):
-    """A deterministic carry env (no joint noise, default object) holding still."""
+    """A deterministic carry env (no joint noise, default object, nominal physics) holding still."""
     if scene is None:
         scene = build_scene(SceneConfig(object=obj))
     overrides.setdefault("resets", ResetConfig(joint_noise=0.0, randomize_object=False))
+    overrides.setdefault("randomization", RandomizationConfig.off())
     overrides.setdefault("commands", hold_commands(float(scene.robot_end[2])))
     return ColaEnv(carry_config(obj, num_envs=num_envs, **overrides), scene=scene)
 

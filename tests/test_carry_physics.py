@@ -10,7 +10,7 @@ from conftest import hold_commands, make_env
 from cola_warp.kernels import rewards as K_rew
 from cola_warp.kernels import state as K_state
 from cola_warp.kernels import support as K_sup
-from cola_warp.tasks.config import PushConfig, ResetConfig, stage_config
+from cola_warp.tasks.config import PushConfig, RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 
 N = 2
@@ -41,17 +41,18 @@ def test_the_coupling_is_not_rigid(obj, scenes):
 
 
 def test_interaction_force_is_the_joint_force_of_native_mujoco(scenes):
-    """Robot anchored, the human pushing forward against its force cap: the reading equals MuJoCo's own force of
+    """Robot anchored, the human pushing forward against its force cap (6 m/s asked: the P term alone exceeds the
+    cap at the lowest gain draw): the reading equals MuJoCo's own force of
     the support body on the object (cfrc_int of the object after mj_rnePostConstraint) on the same state."""
     scene = scenes("box")
     env = make_env("box", scene=scene, decimation=1)
     env.reset()
-    _anchored_steps(env, int(1.5 / env.dt), applied_vx=4.0)
+    _anchored_steps(env, int(3.0 / env.dt), applied_vx=6.0)  # the reference slews at 2 m/s²
     anchor = env.world.qpos[:, :7].clone()
     env.world.qpos[:, :7], env.world.qvel[:, :6] = anchor, 0.0
     qpos, qvel = env.world.qpos[0].clone().numpy(), env.world.qvel[0].clone().numpy()
     warm = wp.to_torch(env.world.data.qacc_warmstart)[0].clone().numpy()
-    env.t_applied[:, 0] = 4.0
+    env.t_applied[:, 0] = 6.0
     env.step(torch.zeros(N, 29))
     m = scene.model
     d = mujoco.MjData(m)
@@ -141,7 +142,7 @@ def test_height_reward_peaks_at_the_commanded_height():
     commands across the WBC's range (the default-pose term this replaced put it near standing)."""
     knees = np.linspace(0.0, 2.2, 56)
     env = ColaEnv(stage_config("wbc", num_envs=len(knees), resets=ResetConfig(joint_noise=0.0),
-                               pushes=PushConfig(max_force=0.0)))  # fmt: skip
+                               pushes=PushConfig(max_force=0.0), randomization=RandomizationConfig.off()))  # fmt: skip
     poses = _squat_poses(env.scene.model, knees)
     heights = poses[:, 2]
     assert heights.min() < 0.44 and heights.max() > 0.77

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import numpy as np
 import pytest
 import torch
 from conftest import OBJECT_NAMES, make_env
@@ -10,6 +11,7 @@ from cola_warp.kernels import observations as K_obs
 from cola_warp.tasks.config import (
     CommandConfig,
     PushConfig,
+    RandomizationConfig,
     ResetConfig,
     TaskConfig,
     TerminationConfig,
@@ -166,7 +168,8 @@ def test_a_limp_g1_falls_within_three_seconds(obj, scenes):
     """Zero actions, no policy: the G1 cannot stand on its PD gains (ankle stiffness below m g h), and a human
     of human strength cannot hold it up through the object: it falls alone and in every carry scene. The
     object-dropped ending is off here (it would end the long objects' episodes while the robot goes down)."""
-    cfg = stage_config("wbc", num_envs=N, resets=ResetConfig(joint_noise=0.0), pushes=PushConfig(max_force=0.0))
+    cfg = stage_config("wbc", num_envs=N, resets=ResetConfig(joint_noise=0.0), pushes=PushConfig(max_force=0.0),
+                       randomization=RandomizationConfig.off())  # fmt: skip
     keep_object = TerminationConfig(max_end_drop=10.0, max_object_tilt=3.1)
     env = ColaEnv(cfg) if obj is None else make_env(obj, scene=scenes(obj), terminations=keep_object)
     env.reset()
@@ -252,3 +255,46 @@ def test_teacher_policy_group_keeps_the_teachers_height_command(scenes):
     assert torch.all(teacher[:, -C : -C + 3] == 0)
     with pytest.raises(RuntimeError, match="before the first step"):
         env.add_teacher_policy(3)
+
+
+def _randomized_wbc(seed=0, **kw):
+    cfg = stage_config("wbc", num_envs=8, seed=seed, resets=ResetConfig(joint_noise=0.0),
+                       pushes=PushConfig(max_force=0), randomization=RandomizationConfig(**kw))  # fmt: skip
+    return ColaEnv(cfg)
+
+
+def test_randomized_model_fields_per_world():
+    import warp as wp
+
+    env = _randomized_wbc()
+    m, nominal = env.world.model, env.scene.model
+    mass = wp.to_torch(m.body_mass).cpu().numpy()[:, env.robot_bodies]
+    scale = mass / nominal.body_mass[env.robot_bodies]
+    torso = list(env.robot_bodies).index(env.torso_body)
+    others = np.delete(scale, torso, axis=1)
+    assert others.min() >= 0.9 - 1e-6 and others.max() <= 1.1 + 1e-6 and np.ptp(others[:, 0]) > 0
+    mu = wp.to_torch(m.geom_friction).cpu().numpy()[:, env.friction_geoms, 0]
+    assert mu.min() >= 0.4 and mu.max() <= 1.0 and np.all(mu == mu[:, :1]) and np.ptp(mu[:, 0]) > 0
+    kp = wp.to_torch(m.actuator_gainprm).cpu().numpy()[..., 0] / env.nominal_kp
+    assert kp.min() >= 0.8 - 1e-6 and kp.max() <= 1.2 + 1e-6
+    assert set(np.unique(env.t_delay.numpy())) <= {0, 1} and len(np.unique(env.t_delay.numpy())) == 2
+    q = env.world.qpos.numpy()
+    assert np.abs(q[:, :2]).max() <= 0.5 + 1e-6 and np.ptp(q[:, 0]) > 0  # reset root spread
+    again = _randomized_wbc()
+    np.testing.assert_array_equal(wp.to_torch(again.world.model.body_mass).cpu().numpy()[:, env.robot_bodies], mass)
+    other = _randomized_wbc(seed=1)
+    assert not np.array_equal(wp.to_torch(other.world.model.body_mass).cpu().numpy()[:, env.robot_bodies], mass)
+    off = ColaEnv(stage_config("wbc", num_envs=2, randomization=RandomizationConfig.off()))
+    assert off.world.batched == () and m.body_mass.shape[0] == 8 and off.world.model.body_mass.shape[0] == 1
+
+
+def test_observation_noise_reaches_only_the_policy_group():
+    only_noise = dataclasses.replace(RandomizationConfig.off(), obs_noise=True)
+    env = _randomized_wbc(**dataclasses.asdict(only_noise))
+    frames = slice(0, -K_obs.COMMAND_DIM)  # the command tail is drawn per world anyway
+    obs = env.reset()
+    assert torch.equal(obs["critic"][0], obs["critic"][1])  # identical worlds
+    assert not torch.equal(obs["policy"][0, frames], obs["policy"][1, frames])  # seen through different noise
+    quiet = _randomized_wbc(**dataclasses.asdict(RandomizationConfig.off()))
+    obs = quiet.reset()
+    assert torch.equal(obs["policy"][0, frames], obs["policy"][1, frames])

@@ -381,9 +381,9 @@ def test_policy_frame_has_no_absolute_yaw():
     qpos, qvel = qpos_with(q, n, 7 + j), rand(n, 6 + j)
     default, last = rand(j), rand(n, j)
     frame = wp.zeros((n, K_obs.POLICY_FRAME), dtype=float, device=DEV)
-    wp.launch(
-        K_obs.policy_frame, n, inputs=[arr(qpos), arr(qvel), arr(default), arr(last)], outputs=[frame], device=DEV
-    )
+    rng, no_noise = wp.zeros(n, dtype=wp.uint32, device=DEV), wp.zeros(K_obs.POLICY_FRAME, dtype=float, device=DEV)
+    wp.launch(K_obs.policy_frame, n, inputs=[arr(qpos), arr(qvel), arr(default), arr(last), rng, no_noise],
+              outputs=[frame], device=DEV)  # fmt: skip
     grav = Rotation.from_quat(q).inv().apply([0, 0, -1.0])
     ref = np.concatenate([qpos[:, 7:] - default, qvel[:, 6:] * 0.05, qvel[:, 3:6] * 0.25, grav, last], axis=1)
     np.testing.assert_allclose(frame.numpy(), ref, rtol=1e-4, atol=1e-5)
@@ -391,8 +391,8 @@ def test_policy_frame_has_no_absolute_yaw():
     yawed = qpos.copy()
     yawed[:, 3:7] = (Rotation.from_euler("z", 1.3) * Rotation.from_quat(q)).as_quat()[:, [3, 0, 1, 2]]
     frame2 = wp.zeros_like(frame)
-    wp.launch(K_obs.policy_frame, n, inputs=[arr(yawed), arr(qvel), arr(default), arr(last)], outputs=[frame2],
-              device=DEV)  # fmt: skip
+    wp.launch(K_obs.policy_frame, n, inputs=[arr(yawed), arr(qvel), arr(default), arr(last), rng, no_noise],
+              outputs=[frame2], device=DEV)  # fmt: skip
     np.testing.assert_allclose(frame2.numpy(), frame.numpy(), atol=1e-5)
 
 

@@ -298,9 +298,9 @@ def _bad_cases():
         ("eval", ["wbc", "--checkpoint", "{wbc}", "--num-envs", "0"]),
     ]
     for bad in BAD_FILES:
-        cases += [("train", ["export", "{%s}" % bad]), ("train", ["wbc", "--resume", "{%s}" % bad]),
-                  ("train", ["teacher", "--base", "{%s}" % bad]), ("train", ["student", "--base", "{%s}" % bad]),
-                  ("viz", ["--checkpoint", "{%s}" % bad]), ("eval", ["wbc", "--checkpoint", "{%s}" % bad])]  # fmt: skip
+        cases += [("train", ["export", f"{{{bad}}}"]), ("train", ["wbc", "--resume", f"{{{bad}}}"]),
+                  ("train", ["teacher", "--base", f"{{{bad}}}"]), ("train", ["student", "--base", f"{{{bad}}}"]),
+                  ("viz", ["--checkpoint", f"{{{bad}}}"]), ("eval", ["wbc", "--checkpoint", f"{{{bad}}}"])]  # fmt: skip
     return cases
 
 
@@ -313,9 +313,9 @@ def test_bad_input_is_one_line_and_exit_2(tool, argv, chain, bad_files, tmp_path
     argv = [a.format(**names) for a in argv]
     # safe defaults first, the case's own arguments after them (argparse keeps the last value)
     stage = tool == "train" and argv[0] in ("wbc", "teacher", "student")
-    common = {"train": ["--num-envs", "2", "--device", "cpu", "--max-iterations", "1", "--run-dir",
-                        str(tmp_path / "run")] if stage else [],
-              "viz": ["--save", str(tmp_path / "x.rrd"), "--seconds", "0.1"], "eval": ["--seconds", "0.1"]}[tool]  # fmt: skip
+    train = ["--num-envs", "2", "--device", "cpu", "--max-iterations", "1", "--run-dir", str(tmp_path / "run")]
+    common = {"train": train if stage else [], "viz": ["--save", str(tmp_path / "x.rrd"), "--seconds", "0.1"],
+              "eval": ["--seconds", "0.1"]}[tool]  # fmt: skip
     entry = {"train": main, "viz": viz_main, "eval": eval_main}[tool]
     split = 0 if tool == "viz" else 1  # after the subcommand
     try:

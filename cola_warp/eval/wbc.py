@@ -1,6 +1,7 @@
 """Stage 1 from a deterministic rollout: command-tracking errors and survival of a WBC policy.
 
-Every world runs one episode (the env's 20 s) under the policy's mean action with pushes off; the errors are
+Every world runs one episode (the env's 20 s) under the policy's mean action with nominal physics and no pushes,
+noise or delay; the errors are
 averaged over the steps at which a world is alive: linear velocity |v_xy - G_xy| in the heading frame,
 yaw rate |w_z - G_wz| and pelvis height |z - G_h|. `reference` gives the same errors for a robot that
 stands still at the keyframe height without turning, under the same command distribution.
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from cola_warp.tasks.config import CommandConfig, PushConfig, stage_config
+from cola_warp.tasks.config import CommandConfig, PushConfig, RandomizationConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
 
@@ -29,9 +30,9 @@ class TrackingResult:
 
 
 def wbc_env(num_envs: int, device: str, seed: int, history: int | None = None) -> ColaEnv:
-    """The stage-1 env as evaluated: the training command table, no pushes."""
+    """The stage-1 env as evaluated: the training command table, nominal physics, no pushes, no noise or delay."""
     return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed,
-                                pushes=PushConfig(max_force=0.0)))  # fmt: skip
+                                pushes=PushConfig(max_force=0.0), randomization=RandomizationConfig.off()))  # fmt: skip
 
 
 @torch.inference_mode()

@@ -1,4 +1,4 @@
-"""Policy actions → joint position targets: clip, optional base action (residual), scale, default pose."""
+"""Policy actions → joint position targets: clip, optional base action (residual), delay, scale, default pose."""
 
 import warp as wp
 
@@ -12,12 +12,17 @@ def apply_actions(
     clip: float,
     scale: wp.array[float],
     default_pose: wp.array[float],
+    ring: wp.array3d[float],
+    delay: wp.array[int],
+    head: wp.array[int],
+    fresh: wp.array[wp.int32],
     last: wp.array2d[float],
     prev: wp.array2d[float],
     ctrl: wp.array2d[float],
 ):
-    """ctrl = default + scale * clip(base + a) (base: zeros unless a base policy's action is given);
-    non-finite actions count as zero. Keeps the last two actions."""
+    """a = clip(base + action) (base: zeros unless a base policy's action is given; non-finite actions count as
+    zero) is kept as the last action and written into the world's delay ring; ctrl = default + scale * the
+    action of `delay[w]` steps ago (a world just reset fills its ring with its first action)."""
     w, j = wp.tid()
     a = actions[w, j]
     if not wp.isfinite(a):
@@ -26,4 +31,12 @@ def apply_actions(
     a = wp.clamp(a, -clip, clip)
     prev[w, j] = last[w, j]
     last[w, j] = a
-    ctrl[w, j] = default_pose[j] + scale[j] * a
+    slots = ring.shape[1]
+    h = head[0]
+    if fresh[w] != 0:
+        for i in range(slots):
+            ring[w, i, j] = a
+    else:
+        ring[w, h, j] = a
+    applied = ring[w, (h - wp.min(delay[w], slots - 1) + slots) % slots, j]
+    ctrl[w, j] = default_pose[j] + scale[j] * applied

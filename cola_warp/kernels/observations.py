@@ -27,9 +27,12 @@ def policy_frame(
     qvel: wp.array2d[float],
     default_pose: wp.array[float],
     last_action: wp.array2d[float],
+    rng: wp.array[wp.uint32],
+    noise: wp.array[float],
     frame: wp.array2d[float],
 ):
-    """O_wbc: heading-invariant (orientation enters through projected gravity only, as in the release)."""
+    """O_wbc: heading-invariant (orientation enters through projected gravity only, as in the release), plus
+    uniform noise of ± noise[i] on column i (0: none)."""
     w = wp.tid()
     n = default_pose.shape[0]
     for j in range(n):
@@ -40,6 +43,17 @@ def policy_frame(
     for i in range(3):
         frame[w, 2 * n + i] = qvel[w, 3 + i] * 0.25
         frame[w, 2 * n + 3 + i] = g[i]
+    state = rng[w]
+    for i in range(noise.shape[0]):
+        if noise[i] > 0.0:
+            frame[w, i] = frame[w, i] + noise[i] * (2.0 * wp.randf(state) - 1.0)
+    rng[w] = state
+
+
+def policy_noise_scales(num_joints: int) -> list[float]:
+    """The release's noise per policy-frame column, in the frame's units: joint position 0.01 rad, joint velocity
+    1.5 rad/s, angular velocity 0.2 rad/s, projected gravity 0.05, last action 0."""
+    return [0.01] * num_joints + [1.5 * 0.05] * num_joints + [0.2 * 0.25] * 3 + [0.05] * 3 + [0.0] * num_joints
 
 
 @wp.struct

@@ -15,16 +15,30 @@ def randomize_robot(
     rng: wp.array[wp.uint32],
     joint_noise: float,
     num_joints: int,
+    root: wp.vec3,
     qpos: wp.array2d[float],
+    qvel: wp.array2d[float],
     fresh: wp.array[wp.int32],
     air_time: wp.array2d[float],
 ):
+    """Joint noise; root = (± x/y offset m, ± yaw rad, ± linear and angular velocity per component) about the
+    keyframe (which is level and heads +x)."""
     w = wp.tid()
     fresh[w] = mask[w]
     if mask[w] == 0:
         return
     for j in range(num_joints):
         qpos[w, 7 + j] = qpos[w, 7 + j] + uniform(rng, w, -joint_noise, joint_noise)
+    if root[0] > 0.0 or root[1] > 0.0 or root[2] > 0.0:
+        qpos[w, 0] = qpos[w, 0] + uniform(rng, w, -root[0], root[0])
+        qpos[w, 1] = qpos[w, 1] + uniform(rng, w, -root[0], root[0])
+        yaw = uniform(rng, w, -root[1], root[1])
+        qpos[w, 3] = wp.cos(0.5 * yaw)
+        qpos[w, 4] = 0.0
+        qpos[w, 5] = 0.0
+        qpos[w, 6] = wp.sin(0.5 * yaw)
+        for i in range(6):
+            qvel[w, i] = uniform(rng, w, -root[2], root[2])
     air_time[w, 0] = 0.0
     air_time[w, 1] = 0.0
 

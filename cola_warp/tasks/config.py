@@ -221,6 +221,73 @@ class ResetConfig:
 
 
 @dataclass(frozen=True)
+class RandomizationConfig:
+    """Per-world domain randomization, drawn at reset from the world's own RNG (the public release's ranges).
+    None (or 0) switches an item off; `off()` switches all off."""
+
+    friction: Range | None = (0.4, 1.0)
+    """Sliding friction of the ground and the robot's geoms, one draw per world. MuJoCo has one coefficient per
+    geom pair; the release's static 0.6–1.0 / dynamic 0.4–1.0 become the dynamic range."""
+    mass_scale: Range | None = (0.9, 1.1)
+    """Factor on every robot link's mass (and inertia), one draw per link."""
+    torso_mass: Range | None = (-2.0, 2.0)
+    """Mass added to the torso link, kg."""
+    torso_com: float = 0.02
+    """Shift of the torso's centre of mass, ± m per axis."""
+    gain_scale: Range | None = (0.8, 1.2)
+    """Factors on each actuator's kp and kd (separate draws); the action scale stays the nominal one."""
+    action_delay: int = 1
+    """Largest delay of the applied action, policy steps (0 to this, per world); the release uses 2 in carry."""
+    obs_noise: bool = True
+    """Uniform noise on the policy group's terms (the release's scales); never on the critic or privileged groups."""
+    push_velocity: float = 1.0
+    """Base velocity kicks, ± m/s in x and y (stage 1 only)."""
+    push_interval: Range = (10.0, 12.0)
+    """Seconds between base kicks, drawn per kick."""
+    root_position: float = 0.5
+    """Reset: root x and y offset, ± m (stage 1)."""
+    root_yaw: float = 3.141592653589793
+    """Reset: root yaw, ± rad (stage 1)."""
+    root_velocity: float = 0.5
+    """Reset: root linear and angular velocity, ± per component (stage 1)."""
+
+    def __post_init__(self) -> None:
+        for name in ("friction", "mass_scale", "torso_mass", "gain_scale", "push_interval"):
+            r = getattr(self, name)
+            if r is not None:
+                _check_range(f"randomization.{name}", r)
+        for name in ("friction", "mass_scale", "gain_scale"):
+            r = getattr(self, name)
+            if r is not None and r[0] < 0:
+                raise ValueError(f"randomization.{name} must not be negative, got {r}")
+        for name in ("torso_com", "push_velocity", "root_position", "root_yaw", "root_velocity"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"randomization.{name} must not be negative, got {getattr(self, name)}")
+        if self.action_delay < 0:
+            raise ValueError(f"randomization.action_delay must not be negative, got {self.action_delay}")
+        if self.push_interval[0] <= 0:
+            raise ValueError(f"randomization.push_interval must be positive, got {self.push_interval}")
+
+    @classmethod
+    def off(cls) -> "RandomizationConfig":
+        """Nominal physics, no delay, no noise, no base kicks, the keyframe root."""
+        return cls(friction=None, mass_scale=None, torso_mass=None, torso_com=0.0, gain_scale=None, action_delay=0,
+                   obs_noise=False, push_velocity=0.0, root_position=0.0, root_yaw=0.0, root_velocity=0.0)  # fmt: skip
+
+    @property
+    def physics(self) -> bool:
+        """Whether any model field is drawn per world."""
+        return any(x is not None for x in (self.friction, self.mass_scale, self.torso_mass, self.gain_scale)) or (
+            self.torso_com > 0
+        )
+
+
+CARRY_RANDOMIZATION = RandomizationConfig(action_delay=2, push_velocity=0.0, root_position=0.0, root_yaw=0.0,
+                                          root_velocity=0.0)  # fmt: skip
+"""The carry stages: two steps of delay; no base kicks and the keyframe root (the human holds the object's far end)."""
+
+
+@dataclass(frozen=True)
 class PushConfig:
     """Random pushes on the end-effectors during WBC training."""
 
@@ -270,6 +337,8 @@ class TaskConfig:
     """Initial state randomization."""
     pushes: PushConfig = field(default_factory=PushConfig)
     """End-effector pushes (WBC only)."""
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    """Domain randomization (physics, delay, observation noise, base kicks, reset root)."""
     nconmax: int | None = None
     """Contacts per world (None: the world's default)."""
     njmax: int | None = None
@@ -303,6 +372,7 @@ def wbc_config(**overrides) -> TaskConfig:
 def carry_config(object: str = "box", terrain: str = "flat", **overrides) -> TaskConfig:
     """Stages 2-3: the closed-loop carry env with the carry command table."""
     overrides.setdefault("commands", CARRY_COMMANDS)
+    overrides.setdefault("randomization", CARRY_RANDOMIZATION)
     return TaskConfig(scene=SceneConfig(object=object, terrain=terrain), **overrides)
 
 

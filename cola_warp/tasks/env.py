@@ -21,13 +21,14 @@ from cola_warp.kernels import commands as K_cmd
 from cola_warp.kernels import history as K_hist
 from cola_warp.kernels import metrics as K_met
 from cola_warp.kernels import observations as K_obs
+from cola_warp.kernels import randomize as K_rand
 from cola_warp.kernels import resets as K_reset
 from cola_warp.kernels import rewards as K_rew
 from cola_warp.kernels import state as K_state
 from cola_warp.kernels import support as K_sup
 from cola_warp.kernels import terminations as K_term
 from cola_warp.tasks.config import CARRY_ONLY, WBC_ONLY, CommandConfig, RewardWeights, TaskConfig
-from cola_warp.world import World, WorldConfig
+from cola_warp.world import RANDOMIZED_FIELDS, World, WorldConfig
 
 NUM_JOINTS = 29
 DEVIATION_GROUPS = {K_rew.DEV_HIP: ("hip_yaw", "hip_roll", "shoulder_pitch", "elbow"),
@@ -57,9 +58,10 @@ class ColaEnv:
             raise ValueError(f"the scene was built from {scene.config}, the task asks for {cfg.scene}")
         self.cfg = cfg
         self.scene = scene or build_scene(cfg.scene)
+        batched = RANDOMIZED_FIELDS if cfg.randomization.physics else ()
         self.world = World(self.scene, WorldConfig(num_worlds=cfg.num_envs, device=cfg.device,
                            decimation=cfg.decimation, nconmax=cfg.nconmax, njmax=cfg.njmax,
-                           capture=cfg.capture))  # fmt: skip
+                           capture=cfg.capture, batched_fields=batched))  # fmt: skip
         self.num_envs, self.device = cfg.num_envs, self.world.device
         self.torch_device = torch.device("cuda" if self.device == "cuda" else self.device)
         m = self.scene.model
@@ -95,6 +97,7 @@ class ColaEnv:
             for j, name in enumerate(self.joint_names):
                 if any(f in name for f in fragments):
                     self.deviation_group[j] = group
+        self._physics_layout(m)
         self.sites = wp.vec4i(*(_site(m, s) for s in ("left_foot", "right_foot", *GRASP_SITES)))
         self.hand_bodies = wp.vec2i(*(_body(m, b) for b in PALM_BODIES))
         self.foot_bodies = [_body(m, b) for b in FOOT_BODIES]
@@ -125,6 +128,17 @@ class ColaEnv:
             self.obj_first_joint = self.obj_slide_dof = self.support_qpos = self.support_qvel = 0
             self.obj_first_geom = 0
 
+    def _physics_layout(self, m: mujoco.MjModel) -> None:
+        """What domain randomization draws from: the robot's bodies and geoms, the ground, nominal values."""
+        pelvis = _body(m, "pelvis")
+        self.robot_bodies = np.flatnonzero(m.body_rootid == pelvis).astype(np.int32)
+        robot_geoms = np.flatnonzero((m.body_rootid[m.geom_bodyid] == pelvis) & (m.geom_contype != 0))
+        ground = [g for g in (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("floor", "slope")) if g >= 0]
+        self.friction_geoms = np.r_[robot_geoms, ground].astype(np.int32)
+        self.torso_body = _body(m, "torso_link")
+        self.nominal_kp = m.actuator_gainprm[:, 0].copy()
+        self.nominal_kd = -m.actuator_biasprm[:, 2].copy()
+
     def _allocate(self) -> None:
         cfg, n, dev = self.cfg, self.num_envs, self.torch_device
         L = cfg.history
@@ -154,6 +168,20 @@ class ColaEnv:
         num_stats = K_rew.NUM_TERMS + K_met.NUM_METRICS + len(FAILURE_NAMES) + 1
         self.t_step_sums, self.t_stats = z(num_stats), z(num_stats)
         self.t_body_contact = z(n, dtype=torch.int32)
+        # domain randomization
+        rz, mdl = cfg.randomization, self.scene.model
+        self.t_delay, self.t_push_timer = z(n, dtype=torch.int32), z(n, dtype=torch.int32)
+        self.t_action_ring = z(n, rz.action_delay + 1, NUM_JOINTS)
+        self.delay_head = wp.zeros(1, dtype=int, device=self.device)
+        noise = K_obs.policy_noise_scales(NUM_JOINTS) if rz.obs_noise else [0.0] * K_obs.POLICY_FRAME
+        self.t_obs_noise = f32(noise)
+        self.t_friction_geoms = torch.as_tensor(self.friction_geoms, device=dev)
+        self.t_robot_bodies = torch.as_tensor(self.robot_bodies, device=dev)
+        self.t_nominal_friction = f32(mdl.geom_friction)
+        self.t_nominal_mass, self.t_nominal_inertia = f32(mdl.body_mass), f32(mdl.body_inertia)
+        self.t_nominal_ipos = f32(mdl.body_ipos)
+        self.t_nominal_kp, self.t_nominal_kd = f32(self.nominal_kp), f32(self.nominal_kd)
+        self.physics_ranges = self._physics_ranges()
         self.t_illegal_geoms = torch.as_tensor(self.illegal_contact_geoms, device=dev)
         # derived state, by name (torch tensors `robot_<field>` / `carry_<field>`, warp structs over them)
         self.robot_state = self._struct(K_state.RobotState, "robot", {
@@ -197,6 +225,8 @@ class ColaEnv:
         for k in ("ee_target", "ee_goal"):
             self.wv[k] = wp.from_torch(getattr(self, "t_" + k), dtype=wp.transform)
         self.wv["grasp_default"] = wp.from_torch(self.t_grasp_default, dtype=wp.vec3)
+        for k in ("nominal_friction", "nominal_inertia", "nominal_ipos"):
+            self.wv[k] = wp.from_torch(getattr(self, "t_" + k), dtype=wp.vec3)
         self.wv["grasp_quat_default"] = wp.from_torch(self.t_grasp_quat_default, dtype=wp.quat)
         self.wv["applied_vel"] = wp.array(ptr=self.t_applied.data_ptr(), dtype=wp.vec2, shape=(n,),
                                           strides=(16,), device=self.device)  # fmt: skip
@@ -212,6 +242,16 @@ class ColaEnv:
         self._cur = 0
         self.teacher_history: int | None = None
         self.teacher_command_view: K_obs.CommandView | None = None
+
+    def _physics_ranges(self) -> K_rand.PhysicsRanges:
+        rz, out = self.cfg.randomization, K_rand.PhysicsRanges()
+        for name, flag in (("friction", "use_friction"), ("mass_scale", "use_mass"), ("torso_mass", "use_torso_mass"),
+                           ("gain_scale", "use_gains")):  # fmt: skip
+            r = getattr(rz, name)
+            setattr(out, name, wp.vec2(*(r or (1.0, 1.0))))
+            setattr(out, flag, int(r is not None))
+        out.torso_com = float(rz.torso_com)
+        return out
 
     def _struct(self, cls, prefix: str, shapes: dict[str, tuple[int, ...]]):
         """A warp struct of per-world arrays, each a view of a torch tensor `t_<prefix>_<field>` (vector fields
@@ -278,8 +318,17 @@ class ColaEnv:
 
     def _launch_randomize(self, mask: wp.array) -> None:
         cfg, v, d, m = self.cfg, self.wv, self.world.data, self.world.model
+        rz = cfg.randomization
+        root = wp.vec3(rz.root_position, rz.root_yaw, rz.root_velocity) if not self.has_object else wp.vec3(0.0)
         wp.launch(K_reset.randomize_robot, self.num_envs, inputs=[mask, self.rng, cfg.resets.joint_noise,
-                  NUM_JOINTS, d.qpos, v["fresh"], v["air"]])  # fmt: skip
+                  NUM_JOINTS, root, d.qpos, d.qvel, v["fresh"], v["air"]])  # fmt: skip
+        wp.launch(K_rand.draw_delays, self.num_envs, inputs=[mask, self.rng, rz.action_delay, v["delay"]])
+        if rz.physics:
+            wp.launch(K_rand.randomize_physics, self.num_envs, inputs=[
+                mask, self.rng, self.physics_ranges, v["friction_geoms"], v["robot_bodies"], self.torso_body,
+                v["nominal_friction"], v["nominal_mass"], v["nominal_inertia"], v["nominal_ipos"], v["nominal_kp"],
+                v["nominal_kd"], m.geom_friction, m.body_mass, m.body_inertia, m.body_ipos, m.actuator_gainprm,
+                m.actuator_biasprm])  # fmt: skip
         if self.has_object:
             sp = cfg.support
             wp.launch(K_reset.randomize_object, self.num_envs, inputs=[
@@ -334,6 +383,11 @@ class ColaEnv:
             self.rng, mask, max(int(round(c.goal_period / self.dt)), 2), wp.vec2(*c.vx), wp.vec2(*c.vy),
             wp.vec2(*c.wz), wp.vec2(*c.height), c.standing_fraction, c.applied_noise, c.ee_cube, c.ee_cone,
             c.ee_slerp_rate, v["step"]], outputs=[v["goal"], v["applied"], v["ee_target"], v["ee_goal"]])  # fmt: skip
+        rz = cfg.randomization
+        if not self.has_object and rz.push_velocity > 0:
+            steps = wp.vec2(*(np.asarray(rz.push_interval) / self.dt))
+            wp.launch(K_rand.kick_bases, n, inputs=[self.rng, mask, rz.push_velocity, steps, v["push_timer"],
+                      d.qvel])  # fmt: skip
         if not self.has_object and cfg.pushes.max_force > 0:
             wp.launch(K_reset.push_hands, n, inputs=[self.rng, cfg.pushes.probability, cfg.pushes.max_force,
                       self.hand_bodies], outputs=[d.xfrc_applied])  # fmt: skip
@@ -342,7 +396,7 @@ class ColaEnv:
     def _observe(self, mask: wp.array, out: dict[str, wp.array]) -> None:
         """Observation frames → history rings → the observation buffers `out` (one of the two sets)."""
         v, d, n, L = self.wv, self.world.data, self.num_envs, self.cfg.history
-        wp.launch(K_obs.policy_frame, n, inputs=[d.qpos, d.qvel, v["default"], v["last"]],
+        wp.launch(K_obs.policy_frame, n, inputs=[d.qpos, d.qvel, v["default"], v["last"], self.rng, v["obs_noise"]],
                   outputs=[v["policy_frame"]])  # fmt: skip
         wp.launch(K_hist.push_and_read, (n, K_obs.POLICY_FRAME), inputs=[v["policy_frame"], mask, self.head],
                   outputs=[v["policy_ring"], out["policy"]])  # fmt: skip
@@ -369,8 +423,9 @@ class ColaEnv:
     def _step_body(self, out: dict[str, wp.array]) -> None:
         v, d = self.wv, self.world.data
         wp.launch(K_act.apply_actions, (self.num_envs, NUM_JOINTS), inputs=[
-            v["actions"], v["base_action"], self.cfg.action_clip, v["scale"], v["default"]],
-            outputs=[v["last"], v["prev"], d.ctrl])  # fmt: skip
+            v["actions"], v["base_action"], self.cfg.action_clip, v["scale"], v["default"], v["action_ring"],
+            v["delay"], self.delay_head, v["fresh"]], outputs=[v["last"], v["prev"], d.ctrl])  # fmt: skip
+        wp.launch(K_hist.advance_head, 1, inputs=[self.delay_head, self.cfg.randomization.action_delay + 1])
         self.world.physics()
         self._post_physics()
         self.world.reset_masked(refresh=False)
@@ -468,7 +523,10 @@ class ColaEnv:
         saved = {k: t.clone() for k, t in vars(self).items() if k.startswith("t_") and isinstance(t, torch.Tensor)}
         for k in self.WORLD_STATE:
             saved["world." + k] = wp.to_torch(getattr(self.world.data, k)).clone()
+        for k in self.world.batched:  # per-world model fields drawn at reset
+            saved["model." + k] = wp.to_torch(getattr(self.world.model, k)).clone()
         saved["rng"], saved["head"] = wp.to_torch(self.rng).clone(), wp.to_torch(self.head).clone()
+        saved["delay_head"] = wp.to_torch(self.delay_head).clone()
         for i, td in enumerate(self._obs_sets):
             saved[f"obs{i}"] = td.clone()
         saved["cur"] = torch.tensor(self._cur)
@@ -481,10 +539,13 @@ class ColaEnv:
                 getattr(self, k).copy_(t)
             elif k.startswith("world."):
                 wp.to_torch(getattr(self.world.data, k[6:])).copy_(t)
+            elif k.startswith("model."):
+                wp.to_torch(getattr(self.world.model, k[6:])).copy_(t)
             elif k.startswith("obs"):
                 self._obs_sets[int(k[3:])].update_(t)
         wp.to_torch(self.rng).copy_(saved["rng"])
         wp.to_torch(self.head).copy_(saved["head"])
+        wp.to_torch(self.delay_head).copy_(saved["delay_head"])
         self._cur = int(saved["cur"])
 
     def extras(self) -> dict:

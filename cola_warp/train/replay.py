@@ -18,7 +18,7 @@ import onnxruntime as ort
 import torch
 
 from cola_warp.kernels import observations as K_obs
-from cola_warp.tasks.config import ResetConfig, stage_config
+from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import NUM_JOINTS, ColaEnv
 from cola_warp.train.checkpoints import first_line
 
@@ -64,7 +64,8 @@ def replay(onnx_path: str | Path, seconds: float = 1.0, seed: int = 0, device: s
         raise ValueError(f"{onnx_path} reads {meta.get('obs_groups')}; only proprioceptive policies (WBC, student) "
                          "can be replayed in native MuJoCo")  # fmt: skip
     cfg = stage_config(meta["stage"], meta["object"], "flat", meta["mode"], meta["history"], num_envs=1, device=device,
-                       seed=seed, resets=ResetConfig(joint_noise=0.05, randomize_object=False))  # fmt: skip
+                       seed=seed, resets=ResetConfig(joint_noise=0.05, randomize_object=False),
+                       randomization=RandomizationConfig.off())  # fmt: skip
     env = ColaEnv(cfg)
     sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     act = lambda x: sess.run(None, {"obs": x[None]})[0][0]  # noqa: E731
