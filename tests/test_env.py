@@ -298,3 +298,22 @@ def test_observation_noise_reaches_only_the_policy_group():
     quiet = _randomized_wbc(**dataclasses.asdict(RandomizationConfig.off()))
     obs = quiet.reset()
     assert torch.equal(obs["policy"][0, frames], obs["policy"][1, frames])
+
+
+def test_carry_set_is_yawed_as_a_whole(scenes):
+    """Carry reset turns robot, object and human together: in the robot's heading frame the object sits where it
+    does unturned, and the human stands where the object's far end points."""
+    still = dataclasses.replace(RandomizationConfig.off(), root_yaw=np.pi)
+    turned = make_env("box", scene=scenes("box"), randomization=still, num_envs=4)
+    plain = make_env("box", scene=scenes("box"), num_envs=4)
+    a, b = turned.step(_zero4())[0], plain.step(_zero4())[0]
+    yaw = turned.t_set_yaw.numpy()
+    assert np.ptp(yaw) > 0.5 and np.abs(yaw).max() <= np.pi
+    newest = slice(-(K_obs.PRIV_FRAME + K_obs.PRIV_TAIL), -(K_obs.PRIV_FRAME + K_obs.PRIV_TAIL) + 7)  # position, quat
+    torch.testing.assert_close(a["privileged"][:, newest], b["privileged"][:, newest], atol=2e-3, rtol=0)
+    sup = (turned.world.qpos[:, turned.support_qpos : turned.support_qpos + 2] - turned.world.qpos[:, :2]).numpy()
+    np.testing.assert_allclose(np.arctan2(sup[:, 1], sup[:, 0]), yaw, atol=1e-3)
+
+
+def _zero4():
+    return torch.zeros(4, 29)

@@ -208,7 +208,7 @@ def _run_commands(seed, n, steps, goal_steps, vx, vy, wz, height, noise, standin
     for k in range(steps):
         reset = arr(np.full(n, 1 if k == 0 else 0), wp.int32)
         wp.launch(K_cmd.sample_commands, n, inputs=[rng, reset, goal_steps, wp.vec2(*vx), wp.vec2(*vy), wp.vec2(*wz),
-                  wp.vec2(*height), standing, noise, 0.15, 0.5, 0.05, arr(np.full(n, k), int)],
+                  wp.vec2(*height), standing, noise, 0.15, 0.5, 0.05, arr(np.full(n, k), int), arr(np.zeros(n))],
                   outputs=[goal, applied, ee_t, ee_g], device=DEV)  # fmt: skip
         goals.append(goal.numpy().copy())
         applieds.append(applied.numpy().copy())

@@ -445,10 +445,10 @@ def test_privileged_frame_tail_and_critic():
     end = (0.24, 0.0, 0.87)
     frame = wp.zeros((n, K_obs.PRIV_FRAME), dtype=float, device=DEV)
     wp.launch(K_obs.privileged_frame, n, inputs=[arr(qpos), carry, arr(fresh, wp.int32), wp.vec3(*end),
-              arr(ipos, wp.vec3), 3], outputs=[frame], device=DEV)  # fmt: skip
+              arr(ipos, wp.vec3), 3, arr(np.zeros(n))], outputs=[frame], device=DEV)  # fmt: skip
     head = Rotation.from_euler("z", yaw_of(q)[:, None])
     com = c["com"].copy()
-    com[1] = np.array(end) + ipos[1, 3]
+    com[1] = qpos[1, :3] + np.array(end) + ipos[1, 3] - [0, 0, qpos[1, 2]]  # the reset pose about the root
     f = frame.numpy()
     np.testing.assert_allclose(f[:, :3], head.inv().apply(com - qpos[:, :3]), rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(f[[0, 2, 3], 7:10], head[[0, 2, 3]].inv().apply(c["com_vel"][[0, 2, 3]]), atol=1e-5)

@@ -50,12 +50,15 @@ def sample_commands(
     ee_cone: float,
     ee_rate: float,
     step_count: wp.array[int],
+    frame_yaw: wp.array[float],
     goal: wp.array2d[float],
     applied: wp.array2d[float],
     ee_target: wp.array2d[wp.transform],
     ee_goal: wp.array2d[wp.transform],
 ):
-    """Goals resample every goal_steps policy steps (and at reset); the applied velocity every goal_steps/2."""
+    """Goals resample every goal_steps policy steps (and at reset); the applied velocity every goal_steps/2. The
+    goal's (vx, vy) are drawn in a frame turned by frame_yaw[w] (the carry set's yaw at reset; 0 for the WBC, whose
+    goal is in the heading frame)."""
     w = wp.tid()
     k = step_count[w]
     half = wp.max(goal_steps // 2, 1)
@@ -69,6 +72,11 @@ def sample_commands(
             goal[w, 0] = 0.0
             goal[w, 1] = 0.0
             goal[w, 2] = 0.0
+        c = wp.cos(frame_yaw[w])
+        s = wp.sin(frame_yaw[w])
+        gx = goal[w, 0]
+        goal[w, 0] = c * gx - s * goal[w, 1]
+        goal[w, 1] = s * gx + c * goal[w, 1]
         for h in range(2):
             offset = wp.vec3(uniform(rng, w, -0.5, 0.5), uniform(rng, w, -0.5, 0.5), uniform(rng, w, -0.5, 0.5))
             angle = ee_cone * uniform(rng, w, 0.0, 1.0)

@@ -135,10 +135,12 @@ def privileged_frame(
     reset_end: wp.vec3,
     body_ipos: wp.array2d[wp.vec3],
     obj_body: int,
+    set_yaw: wp.array[float],
     frame: wp.array2d[float],
 ):
     """Object state in the robot's heading frame, relative to the pelvis. Just-reset worlds use the
-    reset pose (object level at the palms, at rest): their body poses are recomputed by the next step."""
+    reset pose (object level at the palms, at rest, the set turned by set_yaw about the root): their body poses are
+    recomputed by the next step."""
     w = wp.tid()
     heading = heading_of(qpos, w)
     root = wp.vec3(qpos[w, 0], qpos[w, 1], qpos[w, 2])
@@ -147,8 +149,9 @@ def privileged_frame(
     v = wp.quat_rotate_inv(heading, carry.com_vel[w])
     om = wp.quat_rotate_inv(heading, carry.ang_vel[w])
     if fresh[w] != 0:
-        com = reset_end + body_ipos[w, obj_body]
-        rot = wp.quat_identity()
+        turn = yaw_quat(set_yaw[w])
+        com = root + wp.quat_rotate(turn, reset_end + body_ipos[w, obj_body] - wp.vec3(0.0, 0.0, root[2]))
+        rot = turn
         v = wp.vec3(0.0)
         om = wp.vec3(0.0)
     p = wp.quat_rotate_inv(heading, com - root)

@@ -110,6 +110,38 @@ def kick_bases(
 
 
 @wp.kernel
+def yaw_carry_set(
+    mask: wp.array[wp.int32],
+    rng: wp.array[wp.uint32],
+    max_yaw: float,
+    support_qpos: int,
+    qpos: wp.array2d[float],
+    set_yaw: wp.array[float],
+    yaw_ref: wp.array[float],
+):
+    """Turns the whole robot–object–human set of a reset world by a yaw in ± max_yaw about the robot's root: the
+    robot's root and the support body (the object hangs from it) together; the human's yaw target with them."""
+    w = wp.tid()
+    if mask[w] == 0:
+        return
+    yaw = uniform(rng, w, -max_yaw, max_yaw)
+    set_yaw[w] = yaw
+    yaw_ref[w] = yaw
+    c = wp.cos(yaw)
+    s = wp.sin(yaw)
+    dx = qpos[w, support_qpos] - qpos[w, 0]
+    dy = qpos[w, support_qpos + 1] - qpos[w, 1]
+    qpos[w, support_qpos] = qpos[w, 0] + c * dx - s * dy
+    qpos[w, support_qpos + 1] = qpos[w, 1] + s * dx + c * dy
+    for adr in range(2):
+        a = adr * support_qpos
+        qpos[w, a + 3] = wp.cos(0.5 * yaw)
+        qpos[w, a + 4] = 0.0
+        qpos[w, a + 5] = 0.0
+        qpos[w, a + 6] = wp.sin(0.5 * yaw)
+
+
+@wp.kernel
 def draw_delays(mask: wp.array[wp.int32], rng: wp.array[wp.uint32], max_delay: int, delay: wp.array[int]):
     """A delay of 0..max_delay policy steps per reset world."""
     w = wp.tid()

@@ -247,7 +247,7 @@ class RandomizationConfig:
     root_position: float = 0.5
     """Reset: root x and y offset, ± m (stage 1)."""
     root_yaw: float = 3.141592653589793
-    """Reset: root yaw, ± rad (stage 1)."""
+    """Reset: root yaw, ± rad (stage 1; the carry stages turn the whole set by it)."""
     root_velocity: float = 0.5
     """Reset: root linear and angular velocity, ± per component (stage 1)."""
 
@@ -282,9 +282,9 @@ class RandomizationConfig:
         )
 
 
-CARRY_RANDOMIZATION = RandomizationConfig(action_delay=2, push_velocity=0.0, root_position=0.0, root_yaw=0.0,
-                                          root_velocity=0.0)  # fmt: skip
-"""The carry stages: two steps of delay; no base kicks and the keyframe root (the human holds the object's far end)."""
+CARRY_RANDOMIZATION = RandomizationConfig(action_delay=2, push_velocity=0.0, root_position=0.0, root_velocity=0.0)
+"""The carry stages: two steps of delay, no base kicks; at reset the whole robot–object–human set is turned by a
+yaw in ± root_yaw about the robot's root (no offset or velocity: the human holds the object's far end)."""
 
 
 @dataclass(frozen=True)

@@ -171,6 +171,7 @@ class ColaEnv:
         # domain randomization
         rz, mdl = cfg.randomization, self.scene.model
         self.t_delay, self.t_push_timer = z(n, dtype=torch.int32), z(n, dtype=torch.int32)
+        self.t_set_yaw = z(n)
         self.t_action_ring = z(n, rz.action_delay + 1, NUM_JOINTS)
         self.delay_head = wp.zeros(1, dtype=int, device=self.device)
         noise = K_obs.policy_noise_scales(NUM_JOINTS) if rz.obs_noise else [0.0] * K_obs.POLICY_FRAME
@@ -338,6 +339,9 @@ class ColaEnv:
                 wp.vec2(*sp.gain_range), d.qpos, m.body_mass, m.body_inertia, m.body_ipos, m.body_pos, m.geom_size,
                 m.geom_pos, m.geom_rbound, m.geom_aabb, m.jnt_pos, v["obj_length"], v["obj_mass"], v["load_share"],
                 v["gains"], self.support_state, self.carry_state.force_sum])  # fmt: skip
+            if cfg.randomization.root_yaw > 0:
+                wp.launch(K_rand.yaw_carry_set, self.num_envs, inputs=[mask, self.rng, cfg.randomization.root_yaw,
+                          self.support_qpos, d.qpos, v["set_yaw"], self.support_state.yaw_ref])  # fmt: skip
 
     def _post_physics(self) -> None:
         cfg, v, d = self.cfg, self.wv, self.world.data
@@ -382,7 +386,8 @@ class ColaEnv:
         wp.launch(K_cmd.sample_commands, n, inputs=[
             self.rng, mask, max(int(round(c.goal_period / self.dt)), 2), wp.vec2(*c.vx), wp.vec2(*c.vy),
             wp.vec2(*c.wz), wp.vec2(*c.height), c.standing_fraction, c.applied_noise, c.ee_cube, c.ee_cone,
-            c.ee_slerp_rate, v["step"]], outputs=[v["goal"], v["applied"], v["ee_target"], v["ee_goal"]])  # fmt: skip
+            c.ee_slerp_rate, v["step"], v["set_yaw"]], outputs=[v["goal"], v["applied"], v["ee_target"],
+            v["ee_goal"]])  # fmt: skip
         rz = cfg.randomization
         if not self.has_object and rz.push_velocity > 0:
             steps = wp.vec2(*(np.asarray(rz.push_interval) / self.dt))
@@ -404,7 +409,7 @@ class ColaEnv:
                   self.command_view, L * K_obs.POLICY_FRAME], outputs=[out["policy"]])  # fmt: skip
         if self.has_object:
             wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, self.carry_state, v["fresh"],
-                      wp.vec3(*self.scene.robot_end), self.world.model.body_ipos, self.obj_body],
+                      wp.vec3(*self.scene.robot_end), self.world.model.body_ipos, self.obj_body, v["set_yaw"]],
                       outputs=[v["priv_frame"]])  # fmt: skip
             wp.launch(K_hist.push_and_read, (n, K_obs.PRIV_FRAME), inputs=[v["priv_frame"], mask, self.head],
                       outputs=[v["priv_ring"], out["privileged"]])  # fmt: skip
