@@ -6,6 +6,7 @@ import pytest
 import warp as wp
 from scipy.spatial.transform import Rotation
 
+from cola_warp.kernels import common as K_common
 from cola_warp.kernels import metrics as K_met
 from cola_warp.kernels import observations as K_obs
 from cola_warp.kernels import rewards as K_rew
@@ -44,6 +45,14 @@ def struct(cls, shapes, n, values=None):
         host[name] = v
         setattr(out, name, wp.array(v, dtype=dtype, device=DEV))
     return out, host
+
+
+def _ramp(start: float, tan: float) -> K_common.Ground:
+    """Flat ground rising along +x from `start` with gradient `tan` (the slope terrain)."""
+    g = K_common.Ground()
+    g.slope_start, g.slope_tan, g.tiled = start, tan, 0
+    g.heights, g.origin, g.resolution = wp.zeros((2, 2), dtype=float, device=DEV), wp.vec2(0.0, 0.0), 1.0
+    return g
 
 
 def quat_xyzw(n):
@@ -186,7 +195,7 @@ def test_derive_state():
     slope = (1.0, 0.1)
     wp.launch(K_state.derive_state, n, inputs=[
         arr(qpos), arr(qvel), arr(xpos, wp.vec3), arr(xquat, wp.quat), arr(xipos, wp.vec3), arr(site, wp.vec3),
-        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), 4, 13, 4, dt, wp.vec2(*slope), arr(length), arr(fresh, wp.int32),
+        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), 4, 13, 4, dt, _ramp(*slope), arr(length), arr(fresh, wp.int32),
         robot, carry], device=DEV)  # fmt: skip
     rot = Rotation.from_quat(q)
     ground = lambda x: np.maximum(0.0, (x - slope[0]) * slope[1])  # noqa: E731
@@ -468,7 +477,7 @@ def test_privileged_frame_tail_and_critic():
     out = wp.zeros((n, K_obs.CRITIC_DIM), dtype=float, device=DEV)
     air = rand(n, 2, lo=0, hi=1)
     wp.launch(K_obs.critic_extras, n, inputs=[arr(qpos), arr(qvel), robot, carry, 1, arr(air), arr(fresh, wp.int32),
-              wp.vec2(1.0, 0.0)], outputs=[out], device=DEV)  # fmt: skip
+              _ramp(1.0, 0.0)], outputs=[out], device=DEV)  # fmt: skip
     o = out.numpy()
     np.testing.assert_allclose(o[:, :3], Rotation.from_quat(q).inv().apply(qvel[:, :3]), rtol=1e-4, atol=1e-5)
     live = [0, 2, 3]

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from cola_warp.assets.objects import MAX_BOXES, ObjectSpec, resolve_objects
+from cola_warp.assets.terrain import TILE_TYPES, TerrainGrid, add_heightfield, build_grid
 
 G1_XML = Path(__file__).with_name("g1.xml")
 PALM_BODIES = ("left_wrist_yaw_link", "right_wrist_yaw_link")
@@ -27,7 +28,9 @@ HOLDING_BODIES = ("left_elbow_link", "right_elbow_link")
 """Roots of the forearm-and-hand subtrees that hold the object and so do not collide with it."""
 FOOT_BODIES = ("left_ankle_roll_link", "right_ankle_roll_link")
 OBJECT_JOINTS = ("obj_x", "obj_y", "obj_z", "obj_roll", "obj_pitch", "obj_yaw")
-TERRAINS = ("flat", "slope")
+TERRAINS = ("flat", "slope", "tiles", *TILE_TYPES[1:])
+"""flat; slope (one ramp ahead, for the carry eval); tiles (every tile type, a column each, levels as rows); or the
+tiles of one type."""
 
 # Collision groups: robot (type 2, affinity 1) meets the floor (type 1) but not itself; the object (type 4,
 # affinity 1) meets the floor and the robot geoms whose affinity also has bit 4 (all but forearms and hands);
@@ -42,9 +45,17 @@ class SceneConfig:
     object: str | None = "box"
     """Carried object name, "mixed" (all four, one per world in turn) or None for the robot alone."""
     terrain: str = "flat"
-    """"flat" or "slope"."""
+    """One of TERRAINS."""
     slope_deg: float = 8.0
     """Slope angle in degrees (terrain "slope": uphill along +x, starting 1 m ahead of the robot)."""
+    terrain_levels: int = 10
+    """Tiled terrains: rows of tiles, from flat (level 0) to the hardest."""
+    tile_size: float = 8.0
+    """Tiled terrains: edge of a square tile, m."""
+    terrain_resolution: float = 0.1
+    """Tiled terrains: heightfield spacing, m."""
+    terrain_seed: int = 0
+    """Tiled terrains: seed of the rough tiles."""
     timestep: float = 0.005
     """Physics timestep, s."""
     support_mass: float = 3.0
@@ -71,6 +82,8 @@ class SceneConfig:
             raise ValueError(f"unknown terrain {self.terrain!r}; choose one of {list(TERRAINS)}")
         if self.object is not None:
             resolve_objects(self.object)
+        if self.terrain_levels < 1 or self.tile_size <= 2 * 1.0 or self.terrain_resolution <= 0:
+            raise ValueError("terrain_levels must be at least 1, tile_size above 2 m, terrain_resolution positive")
         if self.timestep <= 0:
             raise ValueError(f"timestep must be positive, got {self.timestep}")
 
@@ -95,6 +108,8 @@ class Scene:
     """(n_objects, MAX_BOXES, 7) box layouts: half-size xyz, centre xyz, stretch flag."""
     mass_props: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
     """(n_objects, 7): mass, centre of mass xyz, diagonal inertia xyz, at default size."""
+    grid: TerrainGrid | None = None
+    """The tiled terrain's heights and layout (None on flat ground and the slope)."""
 
     def body(self, name: str) -> int:
         """Body id by name."""
@@ -128,13 +143,24 @@ def _carry_qpos(model: mujoco.MjModel) -> np.ndarray:
     return q
 
 
-def _add_terrain(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
+def terrain_grid(cfg: SceneConfig) -> TerrainGrid | None:
+    """The tiled terrain a config asks for, or None."""
+    if cfg.terrain in ("flat", "slope"):
+        return None
+    types = TILE_TYPES if cfg.terrain == "tiles" else (cfg.terrain,) * len(TILE_TYPES)
+    return build_grid(types, cfg.terrain_levels, cfg.tile_size, cfg.terrain_resolution, cfg.terrain_seed)
+
+
+def _add_terrain(spec: mujoco.MjSpec, cfg: SceneConfig, grid: TerrainGrid | None) -> None:
     world = spec.worldbody
     world.add_light(pos=[0, 0, 3], dir=[0, 0, -1])
+    below = float(grid.heights.min()) - 0.05 if grid is not None else 0.0  # under the heightfield, if any
     world.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], pos=[0, 0, below],
         contype=FLOOR_CONTYPE, conaffinity=0, rgba=[0.85, 0.85, 0.8, 1],
     )  # fmt: skip
+    if grid is not None:
+        add_heightfield(spec, grid, FLOOR_CONTYPE)
     if cfg.terrain == "slope":
         angle = np.deg2rad(cfg.slope_deg)
         half_len, half_thick, start = 5.0, 0.1, 1.0
@@ -236,7 +262,8 @@ def build_scene(cfg: SceneConfig | None = None) -> Scene:
     mujoco.mj_kinematics(robot, data)
     palms = np.array([data.site_xpos[mujoco.mj_name2id(robot, mujoco.mjtObj.mjOBJ_SITE, s)] for s in GRASP_SITES])
     end, grip = palms.mean(0), float(abs(palms[0, 1] - palms[1, 1]) / 2)
-    _add_terrain(spec, cfg)
+    grid = terrain_grid(cfg)
+    _add_terrain(spec, cfg, grid)
     objects = resolve_objects(cfg.object) if cfg.object is not None else []
     if objects:
         _add_support_and_object(spec, cfg, objects[0], end, grip)
@@ -252,5 +279,5 @@ def build_scene(cfg: SceneConfig | None = None) -> Scene:
     props = [np.r_[o.mass, np.concatenate(o.mass_properties(grip))] for o in objects]
     return Scene(
         model=model, xml=spec.to_xml(), config=cfg, objects=objects, grip=grip, robot_end=end,
-        boxes=boxes, mass_props=np.array(props).reshape(-1, 7),
+        boxes=boxes, mass_props=np.array(props).reshape(-1, 7), grid=grid,
     )  # fmt: skip

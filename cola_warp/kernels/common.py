@@ -28,10 +28,43 @@ def yaw_quat(yaw: float) -> wp.quat:
     return wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw)
 
 
+@wp.struct
+class Ground:
+    """The ground under the robots: flat, a ramp along +x, or a tiled heightfield."""
+
+    slope_start: float
+    """Ramp: x where it starts rising, m."""
+    slope_tan: float
+    """Ramp: gradient (0: flat)."""
+    tiled: int
+    """1: the heightfield below; 0: flat or ramp."""
+    heights: wp.array2d[float]
+    """(nrow, ncol) heights, sample (r, c) at origin + (c, r) * resolution."""
+    origin: wp.vec2
+    """World (x, y) of sample (0, 0)."""
+    resolution: float
+    """Grid spacing, m."""
+
+
 @wp.func
-def terrain_height(x: float, slope_start: float, slope_tan: float) -> float:
-    """Ground height at x: flat, then (for a slope) rising from slope_start with gradient slope_tan."""
-    return wp.max(0.0, (x - slope_start) * slope_tan)
+def ground_height(g: Ground, x: float, y: float) -> float:
+    """Ground height at (x, y); on a heightfield as MuJoCo has it: each cell two triangles split along the
+    diagonal from sample (r, c) to (r + 1, c + 1)."""
+    if g.tiled == 0:
+        return wp.max(0.0, (x - g.slope_start) * g.slope_tan)
+    u = (x - g.origin[0]) / g.resolution
+    v = (y - g.origin[1]) / g.resolution
+    c0 = wp.clamp(int(wp.floor(u)), 0, g.heights.shape[1] - 2)
+    r0 = wp.clamp(int(wp.floor(v)), 0, g.heights.shape[0] - 2)
+    fu = wp.clamp(u - float(c0), 0.0, 1.0)
+    fv = wp.clamp(v - float(r0), 0.0, 1.0)
+    h00 = g.heights[r0, c0]
+    h10 = g.heights[r0, c0 + 1]
+    h01 = g.heights[r0 + 1, c0]
+    h11 = g.heights[r0 + 1, c0 + 1]
+    if fu >= fv:
+        return h00 + fu * (h10 - h00) + fv * (h11 - h10)
+    return h00 + fv * (h01 - h00) + fu * (h11 - h01)
 
 
 @wp.func

@@ -3,7 +3,7 @@ history rings, and the per-step tails (command, object facts, critic extras) wri
 
 import warp as wp
 
-from cola_warp.kernels.common import qpos_quat, terrain_height, yaw_of, yaw_quat
+from cola_warp.kernels.common import Ground, ground_height, qpos_quat, yaw_of, yaw_quat
 from cola_warp.kernels.state import CarryState, RobotState
 
 wp.set_module_options({"enable_backward": False})
@@ -193,7 +193,7 @@ def critic_extras(
     has_object: int,
     air_time: wp.array2d[float],
     fresh: wp.array[wp.int32],
-    slope: wp.vec2,
+    ground: Ground,
     out: wp.array2d[float],
 ):
     """Just-reset worlds use the reset pose (standing, at rest): their derived state still holds the
@@ -204,7 +204,7 @@ def critic_extras(
     new = fresh[w] != 0
     for i in range(3):
         out[w, i] = v[i]
-    out[w, 3] = wp.where(new, qpos[w, 2] - terrain_height(qpos[w, 0], slope[0], slope[1]), robot.height[w])
+    out[w, 3] = wp.where(new, qpos[w, 2] - ground_height(ground, qpos[w, 0], qpos[w, 1]), robot.height[w])
     force = wp.vec3(0.0)
     if has_object != 0 and not new:
         force = wp.quat_rotate_inv(yaw_quat(yaw_of(q)), carry.force[w]) * FORCE_SCALE

@@ -5,7 +5,7 @@ over the policy step; the interaction force is the mean over the step's physics 
 
 import warp as wp
 
-from cola_warp.kernels.common import qpos_quat, terrain_height
+from cola_warp.kernels.common import Ground, ground_height, qpos_quat
 
 wp.set_module_options({"enable_backward": False})
 
@@ -101,7 +101,7 @@ def derive_state(
     support_qvel: int,
     substeps: int,
     dt: float,
-    slope: wp.vec2,
+    ground: Ground,
     obj_length: wp.array[float],
     fresh: wp.array[wp.int32],
     robot: RobotState,
@@ -116,7 +116,7 @@ def derive_state(
     robot.ang_vel_b[w] = omega_b
     robot.ang_vel[w] = wp.quat_rotate(q, omega_b)
     robot.gravity_b[w] = wp.quat_rotate_inv(q, wp.vec3(0.0, 0.0, -1.0))
-    robot.height[w] = root[2] - terrain_height(root[0], slope[0], slope[1])
+    robot.height[w] = root[2] - ground_height(ground, root[0], root[1])
     new = fresh[w] != 0
     q_inv = wp.quat_inverse(q)
     for f in range(2):
@@ -126,7 +126,7 @@ def derive_state(
         else:
             robot.foot_vel[w, f] = (p - robot.foot_pos[w, f]) / dt
         robot.foot_pos[w, f] = p
-        robot.foot_contact[w, f] = wp.where(p[2] - terrain_height(p[0], slope[0], slope[1]) < CONTACT_HEIGHT, 1, 0)
+        robot.foot_contact[w, f] = wp.where(p[2] - ground_height(ground, p[0], p[1]) < CONTACT_HEIGHT, 1, 0)
         robot.grasp_pos[w, f] = wp.quat_rotate_inv(q, site_xpos[w, sites[2 + f]] - root)
         hq = xquat[w, hand_bodies[f]]
         robot.grasp_quat[w, f] = q_inv * wp.normalize(wp.quat(hq[1], hq[2], hq[3], hq[0]))

@@ -215,7 +215,7 @@ class ResetConfig:
     """Randomization of the initial state."""
 
     joint_noise: float = 0.05
-    """Uniform noise added to every robot joint of the home pose, ± rad."""
+    """Uniform noise added to every robot joint of the carry keyframe, ± rad."""
     randomize_object: bool = True
     """Draw object mass and length per world within the object's ranges."""
 
@@ -364,8 +364,9 @@ class TaskConfig:
         return self.scene.object is not None
 
 
-def wbc_config(**overrides) -> TaskConfig:
-    """Stage 1: the G1 alone, WBC command table."""
+def wbc_config(terrain: str = "flat", **overrides) -> TaskConfig:
+    """Stage 1: the G1 alone, WBC command table, on flat ground or a tiled terrain."""
+    overrides.setdefault("scene", SceneConfig(object=None, terrain=terrain))
     return TaskConfig(**overrides)
 
 
@@ -390,5 +391,5 @@ def stage_config(stage: str, object: str = "box", terrain: str = "flat", mode: s
     overrides.update(history=history or (25 if stage == "student" else 10), mode=mode)
     overrides.setdefault("height_command", "nominal" if stage == "student" else "object")
     if stage == "wbc":
-        return wbc_config(**overrides)
+        return wbc_config(terrain, **overrides)
     return carry_config(object, terrain, **overrides)

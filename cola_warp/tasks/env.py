@@ -18,6 +18,8 @@ from tensordict import TensorDict
 from cola_warp.assets.scene import FOOT_BODIES, GRASP_SITES, OBJECT_JOINTS, PALM_BODIES, Scene, build_scene
 from cola_warp.kernels import actions as K_act
 from cola_warp.kernels import commands as K_cmd
+from cola_warp.kernels import common as K_common
+from cola_warp.kernels import curriculum as K_cur
 from cola_warp.kernels import history as K_hist
 from cola_warp.kernels import metrics as K_met
 from cola_warp.kernels import observations as K_obs
@@ -104,9 +106,8 @@ class ColaEnv:
         robot = m.body_rootid[m.geom_bodyid] == _body(m, "pelvis")
         feet = np.isin(m.geom_bodyid, self.foot_bodies)
         self.illegal_contact_geoms = (robot & ~feet & (m.geom_contype != 0)).astype(np.int32)
-        sc = cfg.scene
-        slope_tan = np.tan(np.deg2rad(sc.slope_deg)) if sc.terrain == "slope" else 0.0
-        self.slope = wp.vec2(1.0, float(slope_tan))
+        self.ground = self._ground()
+        self.tiles = self._tiles()
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, 0)
         mujoco.mj_kinematics(m, d)
@@ -127,6 +128,29 @@ class ColaEnv:
             self.obj_body = self.support_body = -1
             self.obj_first_joint = self.obj_slide_dof = self.support_qpos = self.support_qvel = 0
             self.obj_first_geom = 0
+
+    def _ground(self) -> K_common.Ground:
+        """The ground as the kernels read it (the ramp of the slope terrain starts 1 m ahead of the robot)."""
+        sc, grid, g = self.cfg.scene, self.scene.grid, K_common.Ground()
+        g.slope_start = 1.0
+        g.slope_tan = float(np.tan(np.deg2rad(sc.slope_deg))) if sc.terrain == "slope" else 0.0
+        g.tiled = int(grid is not None)
+        heights = grid.heights if grid is not None else np.zeros((2, 2))
+        self.t_ground_heights = torch.as_tensor(heights, dtype=torch.float32, device=self.torch_device)
+        g.heights = wp.from_torch(self.t_ground_heights)
+        g.origin = wp.vec2(*(grid.origin if grid is not None else (0.0, 0.0)))
+        g.resolution = float(grid.resolution if grid is not None else 1.0)
+        return g
+
+    def _tiles(self) -> "K_cur.Tiles | None":
+        grid = self.scene.grid
+        if grid is None:
+            return None
+        if self.scene.has_object:
+            raise ValueError("tiled terrain is built for stage 1 only; the carry env takes 'flat' or 'slope'")
+        t = K_cur.Tiles()
+        t.origin, t.size, t.levels, t.columns = wp.vec2(*grid.origin), grid.tile_size, grid.levels, len(grid.types)
+        return t
 
     def _physics_layout(self, m: mujoco.MjModel) -> None:
         """What domain randomization draws from: the robot's bodies and geoms, the ground, nominal values."""
@@ -172,6 +196,7 @@ class ColaEnv:
         rz, mdl = cfg.randomization, self.scene.model
         self.t_delay, self.t_push_timer = z(n, dtype=torch.int32), z(n, dtype=torch.int32)
         self.t_set_yaw = z(n)
+        self.t_level, self.t_level_mean = z(n, dtype=torch.int32), z(1)
         self.t_action_ring = z(n, rz.action_delay + 1, NUM_JOINTS)
         self.delay_head = wp.zeros(1, dtype=int, device=self.device)
         noise = K_obs.policy_noise_scales(NUM_JOINTS) if rz.obs_noise else [0.0] * K_obs.POLICY_FRAME
@@ -323,6 +348,8 @@ class ColaEnv:
         root = wp.vec3(rz.root_position, rz.root_yaw, rz.root_velocity) if not self.has_object else wp.vec3(0.0)
         wp.launch(K_reset.randomize_robot, self.num_envs, inputs=[mask, self.rng, cfg.resets.joint_noise,
                   NUM_JOINTS, root, d.qpos, d.qvel, v["fresh"], v["air"]])  # fmt: skip
+        if self.tiles is not None:
+            wp.launch(K_cur.place_on_tiles, self.num_envs, inputs=[mask, self.tiles, self.ground, v["level"], d.qpos])
         wp.launch(K_rand.draw_delays, self.num_envs, inputs=[mask, self.rng, rz.action_delay, v["delay"]])
         if rz.physics:
             wp.launch(K_rand.randomize_physics, self.num_envs, inputs=[
@@ -348,7 +375,7 @@ class ColaEnv:
         n, tc = self.num_envs, cfg.terminations
         wp.launch(K_state.derive_state, n, inputs=[
             d.qpos, d.qvel, d.xpos, d.xquat, d.xipos, d.site_xpos, self.sites, self.hand_bodies, self.obj_body,
-            self.support_qvel, cfg.decimation, self.dt, self.slope, v["obj_length"], v["fresh"], self.robot_state,
+            self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"], self.robot_state,
             self.carry_state])  # fmt: skip
         if tc.body_contact:
             con = d.contact
@@ -370,6 +397,11 @@ class ColaEnv:
 
     def _close_episodes(self) -> None:
         v, mask = self.wv, self.world.reset_mask
+        if self.tiles is not None:
+            wp.launch(K_cur.update_levels, self.num_envs, inputs=[mask, self.rng, self.tiles, self.world.data.qpos,
+                      v["goal"], v["step"], self.dt], outputs=[v["level"]])  # fmt: skip
+            wp.launch(K_met.zero_stats, 1, outputs=[v["level_mean"]])
+            wp.launch(K_cur.mean_level, self.num_envs, inputs=[v["level"]], outputs=[v["level_mean"]])
         wp.launch(K_met.close_episodes, (self.num_envs, K_rew.NUM_TERMS),
                   inputs=[mask, v["step"], self.dt, v["ep_sums"]], outputs=[v["ep_done_sums"]])  # fmt: skip
         wp.launch(K_met.close_episodes, (self.num_envs, K_met.NUM_METRICS),
@@ -422,7 +454,7 @@ class ColaEnv:
             wp.launch(K_obs.command_tail, n, inputs=[d.qpos, v["goal"], v["ee_goal"], self.carry_state.com,
                       self.teacher_command_view, frames], outputs=[out["teacher_policy"]])  # fmt: skip
         wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, self.robot_state, self.carry_state, self.has_object,
-                  v["air"], v["fresh"], self.slope], outputs=[out["critic"]])  # fmt: skip
+                  v["air"], v["fresh"], self.ground], outputs=[out["critic"]])  # fmt: skip
         wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])
 
     def _step_body(self, out: dict[str, wp.array]) -> None:
@@ -568,6 +600,8 @@ class ColaEnv:
         names += [f"metric_{n}" if self.has_object or n != "interaction_force" else None for n in METRIC_NAMES]
         names += [f"term_{n}" for n in FAILURE_NAMES]
         episode = {name: stats[i] for i, name in enumerate(names) if name is not None}
+        if self.tiles is not None:
+            episode["terrain_level"] = self.t_level_mean[0]  # the mean level over all worlds, every step
         return {"time_outs": self.t_truncated, "episode": episode, "num_finished": stats[-1]}
 
     @property

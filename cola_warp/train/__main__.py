@@ -11,6 +11,7 @@ from pathlib import Path
 
 import warp as wp
 
+from cola_warp.assets.scene import TERRAINS
 from cola_warp.cli import OneLineParser
 from cola_warp.train.stages import BASELINES, STAGES, TrainArgs
 
@@ -22,7 +23,9 @@ def _parser() -> argparse.ArgumentParser:
         s = sub.add_parser(stage, help=f"train the {stage} stage")
         s.add_argument("--mode", choices=["follower", "leader"], default="leader")
         s.add_argument("--object", default="box", help="box, rod, stretcher, desk or mixed")
-        s.add_argument("--terrain", choices=["flat", "slope"], default="flat")
+        s.add_argument(
+            "--terrain", choices=TERRAINS, default="flat", help="tiles/pyramid/rough/waves: stage 1, curriculum"
+        )
         s.add_argument("--num-envs", type=int, default=4096, help="worlds per rank (per GPU under torchrun)")
         s.add_argument("--device", default="cuda")
         s.add_argument("--max-iterations", type=int, default=1500,

@@ -20,7 +20,7 @@ class TrainArgs:
     object: str = "box"
     """Carried object or "mixed"."""
     terrain: str = "flat"
-    """"flat" or "slope"."""
+    """One of the scene's TERRAINS (the tiled ones for stage 1)."""
     num_envs: int = 4096
     """Worlds on this device."""
     device: str = "cuda"

@@ -8,6 +8,7 @@ import rerun as rr
 import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
+from cola_warp.assets.scene import TERRAINS
 from cola_warp.cli import OneLineParser
 from cola_warp.tasks import ColaEnv
 from cola_warp.tasks.config import STAGES
@@ -30,7 +31,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--object", choices=OBJECT_CHOICES, default="box", help="carried object (carry stages)")
     p.add_argument("--mode", choices=("follower", "leader"), default=None,
                    help="goal hidden or given (default leader, or the checkpoint's)")  # fmt: skip
-    p.add_argument("--terrain", choices=("flat", "slope"), default="flat")
+    p.add_argument("--terrain", choices=TERRAINS, default="flat",
+                   help="flat, slope (carry eval), or tiled for stage 1: tiles, pyramid, rough, waves")  # fmt: skip
     p.add_argument("--num-worlds", type=int, default=2, help="worlds simulated and logged")
     p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds to roll out")
     p.add_argument("--device", default="cpu", help='warp device: "cpu", "cuda" or "cuda:N"')

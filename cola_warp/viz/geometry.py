@@ -81,6 +81,26 @@ def terrain_geoms(model: mujoco.MjModel, floor_half: tuple[float, float] = (8.0,
     return out
 
 
+def heightfield_mesh(grid, stride: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (N, 3), triangles (M, 3)) of a `TerrainGrid`, every `stride`-th sample, cells split along the same
+    diagonal as MuJoCo's heightfield."""
+    h = grid.heights[::stride, ::stride]
+    nrow, ncol = h.shape
+    ys, xs = np.mgrid[0:nrow, 0:ncol] * (grid.resolution * stride)
+    vertices = np.stack([xs + grid.origin[0], ys + grid.origin[1], h], axis=-1).reshape(-1, 3)
+    i = np.arange(nrow * ncol).reshape(nrow, ncol)[:-1, :-1].ravel()
+    a, b, c, d = i, i + 1, i + ncol, i + ncol + 1  # (r, c), (r, c+1), (r+1, c), (r+1, c+1)
+    triangles = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    return vertices.astype(np.float32), triangles.astype(np.uint32)
+
+
+def height_colors(z: np.ndarray) -> np.ndarray:
+    """Grey-green shading by height, (N, 3) uint8."""
+    t = (z - z.min()) / max(float(np.ptp(z)), 1e-6)
+    low, high = np.array([120, 130, 115]), np.array([200, 205, 190])
+    return (low + t[:, None] * (high - low)).astype(np.uint8)
+
+
 def wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
     """MuJoCo (w, x, y, z) quaternions -> rerun (x, y, z, w)."""
     return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)

@@ -29,7 +29,7 @@ class PolicyError(Exception):
 
 
 def zero_policy(env: ColaEnv) -> Policy:
-    """Zero actions: every joint holds the default pose."""
+    """Zero actions: every joint's PD target is the default pose (a limp G1 cannot stand on it)."""
     actions = torch.zeros(env.num_envs, NUM_JOINTS, device=env.torch_device)
     return lambda obs: actions
 
@@ -134,7 +134,7 @@ def load_policy(checkpoint: str | Path | None, env: ColaEnv, stage: str) -> tupl
     """The policy to roll out and a one-line description; None picks the shipped policy or zero actions."""
     path = Path(checkpoint) if checkpoint is not None else shipped_policy(stage)
     if path is None:
-        return zero_policy(env), "zero actions (no shipped policy): holding the default pose"
+        return zero_policy(env), "zero actions (no shipped policy): PD targets at the keyframe, so the robot falls"
     if not path.is_file():
         raise PolicyError(f"checkpoint {path} does not exist")
     if path.suffix == ".onnx":

@@ -44,10 +44,16 @@ class SceneLogger:
     def log_static(self) -> None:
         """Up axis, world offsets, terrain and the default layout (3D scene + time series)."""
         self.rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        terrain = geo.terrain_geoms(self.env.scene.model)
+        grid = self.env.scene.grid
+        terrain = [] if grid is not None else geo.terrain_geoms(self.env.scene.model)
+        if grid is not None:  # one tiled terrain, shared: the worlds stand on their own tiles, not side by side
+            vertices, triangles = geo.heightfield_mesh(grid)
+            self.rec.log("terrain", rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles,
+                         vertex_colors=geo.height_colors(vertices[:, 2])), static=True)  # fmt: skip
+        spacing = 0.0 if grid is not None else WORLD_SPACING
         for w in self.world_ids:
             path = world_path(w)
-            self.rec.log(path, rr.Transform3D(translation=[0.0, WORLD_SPACING * w, 0.0]), static=True)
+            self.rec.log(path, rr.Transform3D(translation=[0.0, spacing * w, 0.0]), static=True)
             for g in terrain:
                 self.rec.log(f"{path}/terrain/{g.name}", rr.Boxes3D(half_sizes=[g.half_size], centers=[g.center],
                              quaternions=[g.quat_xyzw], colors=[g.rgba], fill_mode=SOLID), static=True)  # fmt: skip

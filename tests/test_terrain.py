@@ -1,0 +1,126 @@
+"""The tiled terrain: heights as MuJoCo has them, spawns above the ground, the curriculum's level rule."""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+import warp as wp
+
+from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.assets.terrain import TILE_TYPES
+from cola_warp.kernels import common as K_common
+from cola_warp.kernels import curriculum as K_cur
+from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
+from cola_warp.tasks.env import ColaEnv
+
+DEV = "cpu"
+
+
+@pytest.fixture(scope="module")
+def tiles():
+    return build_scene(SceneConfig(object=None, terrain="tiles", terrain_levels=4))
+
+
+def _ray_heights(scene, xy):
+    m = scene.model
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    geom = np.zeros(1, np.int32)
+    return np.array([5.0 - mujoco.mj_ray(m, d, np.array([x, y, 5.0]), np.array([0, 0, -1.0]), None, 1, -1, geom)
+                     for x, y in xy])  # fmt: skip
+
+
+def test_heights_are_mujocos(tiles):
+    """The numpy rule and the kernels' `ground_height` both give the heightfield's surface as MuJoCo casts rays on
+    it, on every tile type and level."""
+    g = tiles.grid
+    rng = np.random.default_rng(0)
+    xy = np.c_[rng.uniform(g.origin[0] + 0.05, g.origin[0] + len(g.types) * g.tile_size - 0.05, 300),
+               rng.uniform(g.origin[1] + 0.05, g.origin[1] + g.levels * g.tile_size - 0.05, 300)]  # fmt: skip
+    native = _ray_heights(tiles, xy)
+    np.testing.assert_allclose(g.height_at(xy[:, 0], xy[:, 1]), native, atol=1e-6)
+    ground = K_common.Ground()
+    ground.slope_start, ground.slope_tan, ground.tiled = 0.0, 0.0, 1
+    ground.heights = wp.array(g.heights.astype(np.float32), dtype=float, device=DEV)
+    ground.origin, ground.resolution = wp.vec2(*g.origin), g.resolution
+
+    @wp.kernel
+    def sample(ground: K_common.Ground, xy: wp.array[wp.vec2], out: wp.array[float]):
+        i = wp.tid()
+        out[i] = K_common.ground_height(ground, xy[i][0], xy[i][1])
+
+    out = wp.zeros(len(xy), dtype=float, device=DEV)
+    wp.launch(sample, len(xy), inputs=[ground, wp.array(xy.astype(np.float32), dtype=wp.vec2, device=DEV)],
+              outputs=[out], device=DEV)  # fmt: skip
+    np.testing.assert_allclose(out.numpy(), native, atol=2e-5)
+    # the flat column is flat at every level; every tile meets its neighbours at height 0; the hardest pyramid
+    # rises at 0.4 rad
+    n = int(round(g.tile_size / g.resolution))
+    np.testing.assert_array_equal(g.heights[:, : n + 1], 0.0)
+    np.testing.assert_allclose(g.heights[::n, :], 0.0, atol=1e-9)
+    np.testing.assert_allclose(g.heights[:, ::n], 0.0, atol=1e-9)
+    top, col = (g.levels - 1) * n, g.types.index("pyramid") * n
+    rise = np.diff(g.heights[top + n // 2, col : col + n // 2]) / g.resolution
+    assert np.tan(0.4) == pytest.approx(rise[: n // 4].mean(), rel=1e-6)
+
+
+@pytest.mark.parametrize("terrain", ["tiles", *TILE_TYPES[1:]])
+def test_robot_spawns_above_the_ground_on_every_tile(terrain):
+    """Worlds reset onto tiles of every level: the feet are on the ground and nothing of the robot is inside it."""
+    levels = 4
+    rz = dataclasses.replace(RandomizationConfig.off(), root_position=0.5, root_yaw=np.pi)
+    cfg = stage_config("wbc", terrain=terrain, num_envs=8, randomization=rz, resets=ResetConfig(joint_noise=0.0))
+    cfg = dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, terrain_levels=levels))
+    env = ColaEnv(cfg)
+    env.t_level.copy_(torch.arange(8, dtype=torch.int32) % levels)
+    env.reset()
+    m, grid = env.scene.model, env.scene.grid
+    d = mujoco.MjData(m)
+    robot = np.flatnonzero(m.body_rootid[m.geom_bodyid] == env.scene.body("pelvis"))
+    for w in range(8):
+        d.qpos[:] = env.world.qpos[w].numpy()
+        mujoco.mj_forward(m, d)
+        level, column = int(env.t_level[w]), w % len(grid.types)
+        centre = grid.tile_center(level, column)
+        assert np.linalg.norm(d.qpos[:2] - centre) <= 0.5 * np.sqrt(2) + 1e-6
+        depth = [c.dist for c in d.contact[: d.ncon] if c.geom1 in robot or c.geom2 in robot]
+        assert not depth or min(depth) > -0.002, (terrain, w, min(depth))
+        feet = [g for g in robot if "foot" in m.geom(g).name]
+        lowest = min(d.geom_xpos[g][2] - m.geom_size[g][0] - grid.height_at(*d.geom_xpos[g][:2]) for g in feet)
+        assert abs(lowest) < 0.01, (terrain, w, lowest)
+
+
+def test_levels_move_up_and_down():
+    """Off the tile's half-width: up; under half the commanded distance: down; between: kept; past the top: a
+    random level; the mean over worlds is reported."""
+    t = K_cur.Tiles()
+    t.origin, t.size, t.levels, t.columns = wp.vec2(-4.0, -4.0), 8.0, 3, 2
+    level = wp.array(np.array([0, 1, 1, 2, 2, 0], np.int32), dtype=int, device=DEV)
+    centres = np.array([[(w % 2 + 0.5) * 8 - 4, (lv + 0.5) * 8 - 4] for w, lv in enumerate([0, 1, 1, 2, 2, 0])])
+    walked = np.array([5.0, 0.5, 3.0, 5.0, 3.0, 3.0])  # along +x from each centre
+    qpos = np.zeros((6, 7), np.float32)
+    qpos[:, :2] = centres + np.c_[walked, np.zeros(6)]
+    goal = np.zeros((6, 4), np.float32)
+    goal[:, 0] = [0.5, 0.5, 0.2, 0.5, 0.2, 1.0]  # asked: 0.5 m/s x 10 s = 5 m, ...
+    done = np.array([1, 1, 1, 1, 1, 0], np.int32)
+    rng = wp.zeros(6, dtype=wp.uint32, device=DEV)
+    wp.launch(K_cur.update_levels, 6, inputs=[wp.array(done, dtype=wp.int32, device=DEV), rng, t,
+              wp.array(qpos, dtype=float, device=DEV), wp.array(goal, dtype=float, device=DEV),
+              wp.array(np.full(6, 500, np.int32), dtype=int, device=DEV), 0.02], outputs=[level],
+              device=DEV)  # fmt: skip
+    got = level.numpy()
+    assert got[0] == 1  # 5 m > 4 m: up
+    assert got[1] == 0  # 0.5 m < half of 5 m: down
+    assert got[2] == 1  # 3 m: neither
+    assert 0 <= got[3] <= 2  # past the top: random
+    assert got[4] == 2 and got[5] == 0  # kept; not done
+    mean = wp.zeros(1, dtype=float, device=DEV)
+    wp.launch(K_cur.mean_level, 6, inputs=[level], outputs=[mean], device=DEV)
+    assert mean.numpy()[0] == pytest.approx(got.mean())
+
+
+def test_carry_env_refuses_tiles():
+    with pytest.raises(ValueError, match="stage 1 only"):
+        ColaEnv(stage_config("teacher", terrain="rough", num_envs=1))
