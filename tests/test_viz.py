@@ -54,6 +54,15 @@ def test_saved_run_has_scene_entities(saved_run: dict[str, int]) -> None:
     assert not any(e.startswith("/world_1") for e in saved_run)
 
 
+def test_tiled_terrain_is_drawn_once_as_a_mesh(tmp_path: Path) -> None:
+    path = tmp_path / "rough.rrd"
+    assert main(["--stage", "wbc", "--terrain", "rough", "--save", str(path), "--seconds", "0.1"]) == 0
+    rows = entity_rows(path)
+    assert rows["/terrain"] == -1  # static, shared by the worlds
+    assert not any("/terrain/" in e and e.startswith("/world_") for e in rows)
+    assert rows["/world_0/robot/capsules"] > 0
+
+
 def test_save_rollout_rrd_for_training(tmp_path: Path) -> None:
     from cola_warp.tasks import carry_config
 
