@@ -21,6 +21,7 @@ from cola_warp.assets.objects import OBJECTS
 from cola_warp.assets.scene import SceneConfig, build_scene
 from cola_warp.cli import OneLineParser
 from cola_warp.tasks import ColaEnv, carry_config, wbc_config
+from cola_warp.tasks.config import RandomizationConfig
 from cola_warp.world import World, WorldConfig
 
 
@@ -87,11 +88,15 @@ def time_same_states(env: ColaEnv, steps: int, repeats: int = 4) -> tuple[float,
     return n / t_env, n * world.decimation / t_phys
 
 
-def _env(scene: SceneConfig, num_worlds: int, device: str) -> ColaEnv:
-    """The bench's env (one per scene, shared by the env measurements), stepped twice so that both
-    alternating step graphs are captured before timing."""
+def _env(scene: SceneConfig, num_worlds: int, device: str, randomized: bool = True) -> ColaEnv:
+    """The bench's env (one per scene, shared by the env measurements), as trained (domain randomization on) or
+    with nominal physics, stepped twice so that both alternating step graphs are captured before timing."""
     common = dict(num_envs=num_worlds, device=device)
-    env = ColaEnv(replace(carry_config(scene.object, **common), scene=scene) if scene.object else wbc_config(**common))
+    cfg = replace(carry_config(scene.object, **common), scene=scene) if scene.object else wbc_config(**common)
+    cfg = (
+        replace(cfg, scene=scene) if randomized else replace(cfg, scene=scene, randomization=RandomizationConfig.off())
+    )
+    env = ColaEnv(cfg)
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
     return env
@@ -157,6 +162,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
                    help="instead: random and extreme actions in the WBC and the mixed-object teacher envs")  # fmt: skip
     p.add_argument("--fuzz-steps", type=int, default=None,
                    help="env steps per fuzzed env (default: 10^7 world-steps on CUDA, 200 steps on CPU)")  # fmt: skip
+    p.add_argument(
+        "--terrain", default="flat", help="ground of the G1-alone scene (flat, tiles, pyramid, rough, waves)"
+    )
+    p.add_argument("--compare-randomization", action="store_true",
+                   help="also time each scene with nominal physics, flat ground (randomization and terrain off)")  # fmt: skip
     p.add_argument("--compare-object-collision", action="store_true",
                    help="also time each carry scene with the object colliding with the floor only")  # fmt: skip
     args = p.parse_args(argv)
@@ -167,14 +177,18 @@ def main(argv: list[str] | None = None) -> list[dict]:
     decimation = 4
     rows = []
     for n in args.num_worlds:
-        scenes = [(name, SceneConfig(object=None if name == "none" else name)) for name in args.objects]
+        alone = SceneConfig(object=None, terrain=args.terrain)
+        scenes = [(name, alone if name == "none" else SceneConfig(object=name), True) for name in args.objects]
         if args.compare_object_collision:
-            scenes += [(f"{name}/floor-only", SceneConfig(object=name, object_meets_robot=False))
+            scenes += [(f"{name}/floor-only", SceneConfig(object=name, object_meets_robot=False), True)
                        for name in args.objects if name != "none"]  # fmt: skip
-        for name, scene in scenes:
+        if args.compare_randomization:
+            scenes += [(f"{name}/nominal", SceneConfig(object=None if name == "none" else name), False)
+                       for name in args.objects]  # fmt: skip
+        for name, scene, randomized in scenes:
             phys, phys_iters = time_physics(scene, n, args.device, steps * decimation)
             row = {"scene": name, "worlds": n, "physics_steps_per_s": phys, "physics_solver_iterations": phys_iters}
-            env = _env(scene, n, args.device) if not args.physics_only or args.breakdown else None
+            env = _env(scene, n, args.device, randomized) if not args.physics_only or args.breakdown else None
             if not args.physics_only:
                 rate, env_iters = time_env(env, steps)
                 row.update(env_steps_per_s=rate, ratio=rate * decimation / phys, env_solver_iterations=env_iters)

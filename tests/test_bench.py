@@ -24,3 +24,10 @@ def test_fuzz_counts_and_never_sees_non_finite_values(capsys):
         assert row["world_steps"] == 120 and row["non_finite_values"] == 0
         assert row["diverged_resets"] >= 0 and row["overflow_resets"] >= 0
     assert "non-finite values 0" in capsys.readouterr().out
+
+
+def test_bench_compares_randomization_and_terrain():
+    rows = bench.main(["--num-worlds", "2", "--objects", "none", "--steps", "2", "--terrain", "rough",
+                       "--compare-randomization"])  # fmt: skip
+    assert [r["scene"] for r in rows] == ["none", "none/nominal"]
+    assert all(r["env_steps_per_s"] > 0 for r in rows)
