@@ -93,9 +93,9 @@ def _env(scene: SceneConfig, num_worlds: int, device: str, randomized: bool = Tr
     with nominal physics, stepped twice so that both alternating step graphs are captured before timing."""
     common = dict(num_envs=num_worlds, device=device)
     cfg = replace(carry_config(scene.object, **common), scene=scene) if scene.object else wbc_config(**common)
-    cfg = (
-        replace(cfg, scene=scene) if randomized else replace(cfg, scene=scene, randomization=RandomizationConfig.off())
-    )
+    cfg = replace(cfg, scene=scene)
+    if not randomized:
+        cfg = replace(cfg, randomization=RandomizationConfig.off())
     env = ColaEnv(cfg)
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         "--terrain", default="flat", help="ground of the G1-alone scene (flat, tiles, pyramid, rough, waves)"
     )
     p.add_argument("--compare-randomization", action="store_true",
-                   help="also time each scene with nominal physics, flat ground (randomization and terrain off)")  # fmt: skip
+                   help="also time each scene with nominal physics on flat ground")  # fmt: skip
     p.add_argument("--compare-object-collision", action="store_true",
                    help="also time each carry scene with the object colliding with the floor only")  # fmt: skip
     args = p.parse_args(argv)
