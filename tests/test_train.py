@@ -33,6 +33,14 @@ def test_each_stage_writes_checkpoints_and_logs(chain):
         assert rows[0]["time"] <= rows[1]["time"] and rows[1]["steps_per_s"] > 0
 
 
+def test_wbc_trains_on_the_tiled_terrain(tmp_path, capsys):
+    run = tmp_path / "rough"
+    assert main(["wbc", *COMMON, "--terrain", "rough", "--run-dir", str(run)]) == 0
+    assert "terrain_level=" in capsys.readouterr().out
+    rows = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
+    assert all(0.0 <= r["terrain_level"] <= 9.0 for r in rows)
+
+
 def test_resume_continues_iterations(chain, tmp_path):
     """--max-iterations is the run's total: resuming model_0 of a 2-iteration run does iteration 1 only, and the
     progress rows after the checkpoint are replaced, not repeated."""

@@ -68,6 +68,8 @@ class _Checkpointing:
         track = "  ".join(f"{k}={log[k]:.3f}" for k in ("rew_track_lin_vel", "rew_obj_lin_vel", "metric_lin_vel_err",
                           "metric_ang_vel_err", "metric_height_err") if k in log)  # fmt: skip
         failed = "  ".join(f"{k}={log[k]:.3f}" for k in ("term_diverged", "term_overflow") if log.get(k, 0.0) > 0)
+        if "terrain_level" in log:
+            failed = f"terrain_level={log['terrain_level']:.2f}  {failed}"
         track = f"{track}  {failed}" if failed else track
         print(f"[{self.layout['stage']}] it {it + 1}/{total}  {fps:,.0f} steps/s  collect {kw['collect_time']:.2f}s  "
               f"learn {kw['learn_time']:.2f}s  reward {reward:.3f}  ep_len {log['episode_length']:.0f}  {track}  "
