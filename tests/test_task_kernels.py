@@ -6,9 +6,12 @@ import pytest
 import warp as wp
 from scipy.spatial.transform import Rotation
 
+from cola_warp.assets.objects import OBJECTS, resolve_objects
+from cola_warp.kernels import commands as K_cmd
 from cola_warp.kernels import common as K_common
 from cola_warp.kernels import metrics as K_met
 from cola_warp.kernels import observations as K_obs
+from cola_warp.kernels import resets as K_reset
 from cola_warp.kernels import rewards as K_rew
 from cola_warp.kernels import state as K_state
 from cola_warp.kernels import support as K_sup
@@ -486,3 +489,60 @@ def test_privileged_frame_tail_and_critic():
     np.testing.assert_array_equal(o[live, 6:8], r["foot_contact"][live])
     np.testing.assert_array_equal(o[1, 4:8], [0, 0, 1, 1])  # just reset: at rest, standing
     np.testing.assert_allclose(o[:, 8:], air)
+
+
+# -- object reset ------------------------------------------------------------------------------------------
+def test_randomize_object():
+    """Masked worlds get an object of their kind with mass and length factors in range, and every field that follows
+    from them (numpy): mass, CoM, inertia, body and joint positions, box sizes; the human's load share, gains
+    and controller state; the support body at the object's far end."""
+    n, nbody, ngeom, njnt, nq = 6, 4, 12, 8, 20
+    objs = resolve_objects("mixed")
+    boxes = np.stack([o.boxes(0.15) for o in objs]).astype(np.float32)
+    props = np.array([np.r_[o.mass, np.concatenate(o.mass_properties(0.15)), o.length] for o in objs], np.float32)
+    ranges = np.array([[*o.mass_range, *o.size_range] for o in objs], np.float32)
+    ranges[3] = [1.0, 1.0, 1.0, 1.0]  # the desk kept nominal
+    of_world = np.arange(n, dtype=np.int32) % 4
+    mask = np.array([1, 1, 1, 1, 0, 1], np.int32)
+    rng = wp.zeros(n, dtype=wp.uint32, device=DEV)
+    wp.launch(K_cmd.init_rng, n, inputs=[5], outputs=[rng], device=DEV)
+    z3 = lambda *s: wp.zeros(s, dtype=wp.vec3, device=DEV)  # noqa: E731
+    zf = lambda *s: wp.zeros(s, dtype=float, device=DEV)  # noqa: E731
+    out = {"qpos": zf(n, nq), "body_mass": zf(n, nbody), "body_inertia": z3(n, nbody), "body_ipos": z3(n, nbody),
+           "body_pos": z3(n, nbody), "geom_size": z3(n, ngeom), "geom_pos": z3(n, ngeom), "geom_rbound": zf(n, ngeom),
+           "geom_aabb": wp.zeros((n, ngeom, 2), dtype=wp.vec3, device=DEV), "jnt_pos": z3(n, njnt),
+           "obj_length": zf(n), "obj_mass": zf(n), "load_share": zf(n), "gains": zf(n, 9)}  # fmt: skip
+    state, _ = struct(K_sup.SupportState, {"vel_ref": (2,), "integ": (2,), "prev_vel": (2,), "acc": (2,),
+                                            "height_ref": (), "yaw_ref": (), "effort": ()}, n)  # fmt: skip
+    force_sum = arr(rand(n, 3), wp.vec3)
+    base_gains = np.arange(1, 10, dtype=np.float32)
+    end = (0.24, 0.0, 0.87)
+    wp.launch(K_reset.randomize_object, n, inputs=[
+        arr(mask, wp.int32), rng, arr(boxes), arr(props), arr(ranges), arr(of_world, int), 2, 3, 1, 7, wp.vec3(*end),
+        arr(base_gains), wp.vec2(0.8, 1.2), out["qpos"], out["body_mass"], out["body_inertia"], out["body_ipos"],
+        out["body_pos"], out["geom_size"], out["geom_pos"], out["geom_rbound"], out["geom_aabb"], out["jnt_pos"],
+        out["obj_length"], out["obj_mass"], out["load_share"], out["gains"], state, force_sum], device=DEV)  # fmt: skip
+    o = {k: v.numpy() for k, v in out.items()}
+    for w in np.flatnonzero(mask):
+        k = of_world[w]
+        sm, sl = o["obj_mass"][w] / props[k, 0], o["obj_length"][w] / props[k, 7]
+        assert ranges[k, 0] - 1e-5 <= sm <= ranges[k, 1] + 1e-5 and ranges[k, 2] - 1e-5 <= sl <= ranges[k, 3] + 1e-5
+        np.testing.assert_allclose(o["body_mass"][w, 2], props[k, 0] * sm, rtol=1e-5)
+        np.testing.assert_allclose(o["body_ipos"][w, 2], [props[k, 1] * sl, props[k, 2], props[k, 3]], rtol=1e-5,
+                                   atol=1e-6)  # fmt: skip
+        np.testing.assert_allclose(o["body_inertia"][w, 2], props[k, 4:7] * sm * np.array([1, sl**2, sl**2]), rtol=1e-5)
+        np.testing.assert_allclose(o["body_pos"][w, 2], [-props[k, 7] * sl, 0, 0], rtol=1e-5)
+        b = boxes[k]
+        half = b[:, :3] * np.c_[np.where(b[:, 6] != 0, sl, 1.0), np.ones(5), np.ones(5)]
+        np.testing.assert_allclose(o["geom_size"][w, 3:8], half, rtol=1e-5)
+        np.testing.assert_allclose(o["geom_pos"][w, 3:8], b[:, 3:6] * [sl, 1, 1], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(o["geom_rbound"][w, 3:8], np.linalg.norm(half, axis=1), rtol=1e-5)
+        np.testing.assert_allclose(o["jnt_pos"][w, 1:7], np.tile([props[k, 7] * sl, 0, 0], (6, 1)), rtol=1e-5)
+        assert o["qpos"][w, 7] == pytest.approx(end[0] + props[k, 7] * sl, rel=1e-5)
+        assert o["load_share"][w] == pytest.approx(props[k, 1] / props[k, 7], rel=1e-5)
+        g = o["gains"][w] / base_gains
+        assert np.all((g >= 0.8 - 1e-6) & (g <= 1.2 + 1e-6)) and np.ptp(g) > 0
+        assert state.height_ref.numpy()[w] == pytest.approx(end[2]) and state.effort.numpy()[w] == 0
+        np.testing.assert_array_equal(force_sum.numpy()[w], 0.0)
+    assert o["obj_mass"][3] == pytest.approx(OBJECTS["desk"].mass) and o["obj_length"][3] == pytest.approx(1.2)
+    np.testing.assert_array_equal(o["body_mass"][4], 0.0)  # not reset: untouched

@@ -47,7 +47,6 @@ def randomize_robot(
 def randomize_object(
     mask: wp.array[wp.int32],
     rng: wp.array[wp.uint32],
-    randomize: int,
     boxes: wp.array3d[float],
     mass_props: wp.array2d[float],
     ranges: wp.array2d[float],
@@ -76,18 +75,15 @@ def randomize_object(
     support: SupportState,
     force_sum: wp.array[wp.vec3],
 ):
-    """ranges[o] = (mass lo, mass hi, length lo, length hi) multipliers; boxes[o, b] = half-size, centre, stretch;
+    """ranges[o] = (mass lo, mass hi, length lo, length hi) multipliers ((1, 1): nominal); boxes[o, b] = half-size, centre, stretch;
     mass_props[o] = (mass, CoM xyz, inertia xyz, length). The human's static load share is the CoM's fraction
     of the way from the robot end to the human end."""
     w = wp.tid()
     if mask[w] == 0:
         return
     o = object_of_world[w]
-    sm = float(1.0)
-    sl = float(1.0)
-    if randomize != 0:
-        sm = uniform(rng, w, ranges[o, 0], ranges[o, 1])
-        sl = uniform(rng, w, ranges[o, 2], ranges[o, 3])
+    sm = uniform(rng, w, ranges[o, 0], ranges[o, 1])
+    sl = uniform(rng, w, ranges[o, 2], ranges[o, 3])
     length = mass_props[o, 7] * sl
     mass = mass_props[o, 0] * sm
     obj_length[w] = length

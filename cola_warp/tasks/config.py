@@ -218,6 +218,9 @@ class ResetConfig:
     """Uniform noise added to every robot joint of the carry keyframe, ± rad."""
     randomize_object: bool = True
     """Draw object mass and length per world within the object's ranges."""
+    object_mass_range: Range | None = None
+    """Replaces every object's mass range (multiplicative; e.g. (1.5, 1.5) for the evaluation's heavy objects), also
+    when `randomize_object` is off (which then keeps only the length nominal)."""
 
 
 @dataclass(frozen=True)

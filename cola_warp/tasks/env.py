@@ -236,7 +236,9 @@ class ColaEnv:
             lengths = np.array([[o.length] for o in sc.objects])
             self.t_mass_props = f32(np.hstack([sc.mass_props, lengths]))
             self.t_boxes = f32(sc.boxes)
-            self.t_obj_ranges = f32([[*o.mass_range, *o.size_range] for o in sc.objects])
+            rs, fixed = cfg.resets, (1.0, 1.0)
+            self.t_obj_ranges = f32([[*(rs.object_mass_range or (o.mass_range if rs.randomize_object else fixed)),
+                                      *(o.size_range if rs.randomize_object else fixed)] for o in sc.objects])  # fmt: skip
             self.t_object_of_world = torch.arange(n, device=dev, dtype=torch.int32) % len(sc.objects)
         # observations
         self.policy_dim = L * K_obs.POLICY_FRAME + K_obs.COMMAND_DIM
@@ -360,7 +362,7 @@ class ColaEnv:
         if self.has_object:
             sp = cfg.support
             wp.launch(K_reset.randomize_object, self.num_envs, inputs=[
-                mask, self.rng, int(cfg.resets.randomize_object), v["boxes"], v["mass_props"], v["obj_ranges"],
+                mask, self.rng, v["boxes"], v["mass_props"], v["obj_ranges"],
                 v["object_of_world"], self.obj_body, self.obj_first_geom, self.obj_first_joint, self.support_qpos,
                 wp.vec3(*self.scene.robot_end), v["base_gains"],
                 wp.vec2(*sp.gain_range), d.qpos, m.body_mass, m.body_inertia, m.body_ipos, m.body_pos, m.geom_size,
