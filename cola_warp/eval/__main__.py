@@ -1,38 +1,95 @@
-"""`python -m cola_warp.eval wbc --checkpoint CKPT`: stage-1 tracking from a deterministic rollout."""
+"""`python -m cola_warp.eval {wbc,carry,sweep}`: deterministic evaluation of trained policies.
+
+- wbc: stage-1 tracking errors and survival, beside a robot that stands still;
+- carry: the paper's table (Lin. Vel., Ang. Vel., Height Err., Avg E.F., falls, drops) over a fixed scenario set;
+- sweep: the compliance sweeps (palm force ramp, upward palm forces) as PNG plots.
+Policies are `NAME=PATH` (an rsl-rl checkpoint or its ONNX export; the layout recorded in it picks the env).
+"""
 
 import json
 import sys
 from dataclasses import asdict
+from pathlib import Path
 
 import warp as wp
 
+from cola_warp.assets.objects import OBJECTS
 from cola_warp.cli import OneLineParser
+from cola_warp.eval import carry, sweeps
 from cola_warp.eval.wbc import evaluate_tracking, reference, wbc_env
 from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> OneLineParser:
     p = OneLineParser(prog="python -m cola_warp.eval", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     w = sub.add_parser("wbc", help="stage-1 command tracking and survival, against a robot that stands still")
     w.add_argument("--checkpoint", required=True, help="WBC rsl-rl checkpoint (.pt) or its ONNX export")
-    w.add_argument("--num-envs", type=int, default=1024)
     w.add_argument("--seconds", type=float, default=None, help="default: one episode (20 s)")
-    w.add_argument("--device", default="cpu")
-    w.add_argument("--seed", type=int, default=1)
-    w.add_argument("--json", default=None, help="also write the result here")
-    args = p.parse_args(argv)
+    c = sub.add_parser("carry", help="the paper's carry table over the fixed scenario set")
+    c.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
+    c.add_argument("--objects", nargs="+", choices=list(OBJECTS), default=list(OBJECTS))
+    c.add_argument("--modes", nargs="+", choices=["follower", "leader"], default=["follower", "leader"])
+    c.add_argument("--terrains", nargs="+", choices=["flat", "slope"], default=["flat", "slope"])
+    c.add_argument("--masses", nargs="+", choices=list(carry.MASSES), default=list(carry.MASSES))
+    c.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
+    c.add_argument("--seconds", type=float, default=20.0)
+    c.add_argument("--by-scenario", action="store_true", help="also a row per scenario")
+    s = sub.add_parser("sweep", help="force-ramp and vertical compliance sweeps, as PNG plots")
+    s.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
+    s.add_argument("--out", default="sweeps", help="folder for force_ramp.png and vertical.png")
+    s.add_argument("--max-force", type=float, default=40.0, help="force at the end of the 10 s ramp, N")
+    for sp in (w, c, s):
+        sp.add_argument("--num-envs", type=int, default=1024 if sp is not s else 16)
+        sp.add_argument("--device", default="cpu")
+        sp.add_argument("--seed", type=int, default=1)
+        sp.add_argument("--json", default=None, help="also write the result here")
+    return p
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _named(specs: list[str]) -> dict[str, str]:
+    out = {}
+    for spec in specs:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"--policy {spec!r} is not NAME=PATH")
+        if checkpoint_layout(path) is None:
+            raise ValueError(f"{path} is not a readable cola_warp checkpoint or export (no layout recorded)")
+        out[name] = path
+    return out
+
+
+def _loader(path: str, stage: str):
+    def load(env):
+        return load_policy(path, env, stage)[0]
+
+    return load
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
     if args.num_envs < 1:
-        print("error: --num-envs must be at least 1", file=sys.stderr)
-        return 2
+        return _fail("--num-envs must be at least 1")
     try:
-        layout = checkpoint_layout(args.checkpoint)
-        env = wbc_env(args.num_envs, args.device, args.seed, layout["history"] if layout else None)
-        policy, _ = load_policy(args.checkpoint, env, "wbc")
+        if args.command == "wbc":
+            return _wbc(args)
+        if args.command == "carry":
+            return _carry(args)
+        return _sweep(args)
     except (PolicyError, ValueError, RuntimeError) as err:
-        print(f"error: {str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__}", file=sys.stderr)
-        return 2
+        return _fail(str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__)
+
+
+def _wbc(args) -> int:
+    layout = checkpoint_layout(args.checkpoint)
+    env = wbc_env(args.num_envs, args.device, args.seed, layout["history"] if layout else None)
+    policy, _ = load_policy(args.checkpoint, env, "wbc")
     result = evaluate_tracking(env, policy, args.seconds)
     still = reference(env.cfg.commands, env.nominal_height)
     rows = {"policy": asdict(result), "standing still": asdict(still)}
@@ -42,10 +99,51 @@ def main(argv: list[str] | None = None) -> int:
         cells = " | ".join(f"{r[k]:.3f}" for k in ("lin_vel_err", "ang_vel_err", "height_err", "survival"))
         print(f"| {name} | {cells} |")
     print(f"{result.worlds} worlds, {result.seconds:g} s, seed {args.seed}, deterministic (actor mean), no pushes")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(rows, f, indent=1)
+    _write(args.json, rows)
     return 0
+
+
+def _carry(args) -> int:
+    paths = _named(args.policy)
+    layouts = {n: checkpoint_layout(p) for n, p in paths.items()}
+    stage = {n: "teacher" if lay["stage"] == "teacher" else "student" for n, lay in layouts.items()}
+    cases = carry.scenarios(tuple(args.objects), tuple(args.modes), tuple(args.terrains), tuple(args.masses))
+    results = carry.evaluate({n: _loader(p, stage[n]) for n, p in paths.items()}, stage, cases, args.seeds,
+                             args.num_envs, args.seconds, args.device,
+                             history={n: lay["history"] for n, lay in layouts.items()})  # fmt: skip
+    print(carry.markdown(results, args.by_scenario))
+    print(f"{len(cases)} scenarios x {len(args.seeds)} seeds, {args.num_envs} worlds, {args.seconds:g} s, actor mean")
+    _write(args.json, results)
+    return 0
+
+
+def _sweep(args) -> int:
+    paths = _named(args.policy)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ramps, verticals, summary = {}, {}, {}
+    for name, path in paths.items():
+        env = sweeps.sweep_env(args.num_envs, args.device, args.seed, checkpoint_layout(path)["history"])
+        policy, _ = load_policy(path, env, "wbc" if checkpoint_layout(path)["stage"] == "wbc" else "student")
+        ramps[name] = sweeps.force_ramp(env, policy, max_force=args.max_force)
+        verticals[name] = sweeps.vertical(env, policy)
+        last_2s = int(round(2.0 / env.dt))
+        heights = {f: float(tr.height[-last_2s:].mean()) for f, tr in verticals[name].items()}
+        summary[name] = {"onset_force": sweeps.onset_force(ramps[name]), "height_under_force": heights}
+    sweeps.plot_force_ramp(ramps, str(out / "force_ramp.png"))
+    sweeps.plot_vertical(verticals, str(out / "vertical.png"))
+    for name, s in summary.items():
+        onset = "does not follow" if s["onset_force"] is None else f"follows from {s['onset_force']:.1f} N"
+        heights = ", ".join(f"{f:g} N up: {h:.3f} m" for f, h in s["height_under_force"].items())
+        print(f"{name}: {onset}; pelvis {heights}")
+    print(f"plots: {out / 'force_ramp.png'}, {out / 'vertical.png'}")
+    _write(args.json, summary)
+    return 0
+
+
+def _write(path: str | None, data) -> None:
+    if path:
+        Path(path).write_text(json.dumps(data, indent=1))
 
 
 if __name__ == "__main__":

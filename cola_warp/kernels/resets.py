@@ -75,9 +75,9 @@ def randomize_object(
     support: SupportState,
     force_sum: wp.array[wp.vec3],
 ):
-    """ranges[o] = (mass lo, mass hi, length lo, length hi) multipliers ((1, 1): nominal); boxes[o, b] = half-size, centre, stretch;
-    mass_props[o] = (mass, CoM xyz, inertia xyz, length). The human's static load share is the CoM's fraction
-    of the way from the robot end to the human end."""
+    """ranges[o] = (mass lo, mass hi, length lo, length hi) multipliers ((1, 1): nominal); boxes[o, b] = half-size,
+    centre, stretch; mass_props[o] = (mass, CoM xyz, inertia xyz, length). The human's static load share is the
+    CoM's fraction of the way from the robot end to the human end."""
     w = wp.tid()
     if mask[w] == 0:
         return

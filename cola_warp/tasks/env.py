@@ -237,8 +237,9 @@ class ColaEnv:
             self.t_mass_props = f32(np.hstack([sc.mass_props, lengths]))
             self.t_boxes = f32(sc.boxes)
             rs, fixed = cfg.resets, (1.0, 1.0)
-            self.t_obj_ranges = f32([[*(rs.object_mass_range or (o.mass_range if rs.randomize_object else fixed)),
-                                      *(o.size_range if rs.randomize_object else fixed)] for o in sc.objects])  # fmt: skip
+            mass = [rs.object_mass_range or (o.mass_range if rs.randomize_object else fixed) for o in sc.objects]
+            size = [o.size_range if rs.randomize_object else fixed for o in sc.objects]
+            self.t_obj_ranges = f32([[*m_, *s_] for m_, s_ in zip(mass, size, strict=True)])
             self.t_object_of_world = torch.arange(n, device=dev, dtype=torch.int32) % len(sc.objects)
         # observations
         self.policy_dim = L * K_obs.POLICY_FRAME + K_obs.COMMAND_DIM

@@ -1,0 +1,119 @@
+"""The paper's carry table from deterministic rollouts: every policy in the same fixed scenarios and seeds.
+
+Per step of every alive world: Lin. Vel. |v_robot - v_human| (horizontal), Ang. Vel. |w_robot - w_human| (yaw),
+Height Err. |h_human end - h_robot end|, Avg E.F. |F_support-object| (horizontal); means over alive steps, then
+mean and spread (standard deviation) over seeds. Also the share of worlds whose episode ended in a fall or a
+dropped object. Physics nominal (no domain randomization), object length nominal.
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from cola_warp.assets.objects import OBJECTS
+from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
+from cola_warp.tasks.env import ColaEnv
+from cola_warp.viz.policy import Policy
+
+METRICS = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force", "fell", "dropped")
+MASSES = {"nominal": (1.0, 1.0), "heavy": (1.5, 1.5)}
+"""Object mass factors: the training range's centre, and half again heavier than its default (outside every
+object's training range)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One evaluation condition."""
+
+    object: str
+    mode: str
+    terrain: str
+    mass: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.object}/{self.mode}/{self.terrain}/{self.mass}"
+
+
+def scenarios(objects=tuple(OBJECTS), modes=("follower", "leader"), terrains=("flat", "slope"),
+              masses=tuple(MASSES)) -> list[Scenario]:  # fmt: skip
+    """The fixed scenario set: every combination, in this order."""
+    return [Scenario(o, m, t, w) for o in objects for m in modes for t in terrains for w in masses]
+
+
+def carry_env(s: Scenario, stage: str, num_envs: int, device: str, seed: int, history: int | None) -> ColaEnv:
+    resets = ResetConfig(joint_noise=0.0, randomize_object=False, object_mass_range=MASSES[s.mass])
+    return ColaEnv(stage_config(stage, s.object, s.terrain, s.mode, history, num_envs=num_envs, device=device,
+                                seed=seed, resets=resets, randomization=RandomizationConfig.off()))  # fmt: skip
+
+
+@torch.inference_mode()
+def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, float]:
+    """One rollout of every world from a fresh reset; see the module docstring."""
+    steps = int(round(seconds / env.dt))
+    obs = env.reset()
+    dev = env.torch_device
+    alive = torch.ones(env.num_envs, dtype=torch.bool, device=dev)
+    fell = torch.zeros_like(alive)
+    dropped = torch.zeros_like(alive)
+    sums, count = torch.zeros(4, device=dev), torch.zeros((), device=dev)
+    for _ in range(steps):
+        obs, _, done, _ = env.step(policy(obs))
+        ended = done.bool() & ~env.t_truncated.bool() & alive
+        fell |= ended & (env.t_failures[:, 0] == 1)
+        dropped |= ended & (env.t_failures[:, 1] == 1)
+        alive &= ~ended
+        v, sv = env.t_robot_lin_vel, env.t_carry_support_vel
+        errs = torch.stack([(v[:, :2] - sv[:, :2]).norm(dim=1),
+                            (env.t_robot_ang_vel[:, 2] - env.t_carry_support_yaw_rate).abs(),
+                            (env.t_carry_human_end[:, 2] - env.t_carry_robot_end[:, 2]).abs(),
+                            env.t_carry_force[:, :2].norm(dim=1)])  # fmt: skip
+        live = alive & ~done.bool()
+        sums += (errs * live).sum(dim=1)
+        count += live.sum()
+    means = (sums / count.clamp(min=1)).tolist()
+    return dict(zip(METRICS, [*means, float(fell.float().mean()), float(dropped.float().mean())], strict=True))
+
+
+def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, str], cases: list[Scenario],
+             seeds: list[int], num_envs: int, seconds: float, device: str,
+             history: dict[str, int | None] | None = None) -> dict[str, dict]:  # fmt: skip
+    """{policy: {"scenarios": {name: {metric: (mean, std over seeds)}}, "overall": {metric: (mean, std over seeds of
+    the mean over scenarios)}}}; `policies` maps a
+    name to a loader that builds the policy for an env (the env is built per scenario and seed); `stage` is the
+    env stage each policy runs in (teacher: privileged groups; student/wbc: proprioception)."""
+    out = {}
+    for name, load in policies.items():
+        runs = {}  # scenario -> one result per seed
+        for case in cases:
+            runs[case.name] = []
+            for seed in seeds:
+                env = carry_env(case, stage[name], num_envs, device, seed, (history or {}).get(name))
+                runs[case.name].append(rollout_metrics(env, load(env), seconds))
+        per_case = {case: {m: _spread([r[m] for r in rs]) for m in METRICS} for case, rs in runs.items()}
+        per_seed = {m: [np.mean([rs[i][m] for rs in runs.values()]) for i in range(len(seeds))] for m in METRICS}
+        out[name] = {"scenarios": per_case, "overall": {m: _spread(v) for m, v in per_seed.items()}}
+    return out
+
+
+def _spread(values: list[float]) -> tuple[float, float]:
+    return float(np.mean(values)), float(np.std(values))
+
+
+def markdown(results: dict[str, dict], by_scenario: bool = False) -> str:
+    """The paper's table: one row per policy (means over scenarios ± the spread over seeds), optionally per scenario."""
+    head = "| policy | Lin. Vel. (m/s) | Ang. Vel. (rad/s) | Height Err. (m) | Avg E.F. (N) | fell | dropped |"
+    lines = [head, "|" + "---|" * 7]
+
+    def row(label: str, r: dict) -> str:
+        cells = [f"{r[m][0]:.3f} ± {r[m][1]:.3f}" if m != "interaction_force" else f"{r[m][0]:.2f} ± {r[m][1]:.2f}"
+                 for m in METRICS]  # fmt: skip
+        return f"| {label} | " + " | ".join(cells) + " |"
+
+    for name, res in results.items():
+        lines.append(row(name, res["overall"]))
+        if by_scenario:
+            lines += [row(f"{name} · {case}", r) for case, r in res["scenarios"].items()]
+    return "\n".join(lines)

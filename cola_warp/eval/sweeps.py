@@ -1,0 +1,124 @@
+"""The paper's compliance sweeps (Fig. 5), on the robot alone, commanded to stand at the nominal height:
+
+- force ramp: a horizontal force on the palms (half on each, along the robot's forward axis) rising linearly,
+  the base's forward velocity against it, and the force at which the robot starts to follow;
+- vertical: constant upward palm forces, the pelvis height under each.
+Deterministic (the actor's mean), nominal physics, no pushes, no noise or delay.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from cola_warp.tasks.config import CommandConfig, PushConfig, RandomizationConfig, ResetConfig, stage_config
+from cola_warp.tasks.env import ColaEnv
+from cola_warp.viz.policy import Policy
+
+FOLLOW_SPEED = 0.1
+"""A robot follows once its forward speed stays above this, m/s ..."""
+FOLLOW_SECONDS = 0.5
+"""... for this long, s."""
+
+
+def sweep_env(num_envs: int, device: str, seed: int, history: int | None, nominal_height: float = 0.7775) -> ColaEnv:
+    """The robot alone, commanded to stand still at `nominal_height` with its hands at the default grasp."""
+    stand = CommandConfig(vx=(0.0, 0.0), vy=(0.0, 0.0), wz=(0.0, 0.0), height=(nominal_height, nominal_height),
+                          standing_fraction=1.0, applied_noise=0.0, ee_cube=0.0, ee_cone=0.0)  # fmt: skip
+    return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed, commands=stand,
+                                resets=ResetConfig(joint_noise=0.0), pushes=PushConfig(max_force=0.0),
+                                randomization=RandomizationConfig.off()))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One sweep of one policy: time, the palm force, and the robot's response, averaged over worlds."""
+
+    time: np.ndarray
+    force: np.ndarray
+    forward_speed: np.ndarray
+    height: np.ndarray
+
+
+def _push(env: ColaEnv, force: torch.Tensor) -> None:
+    """(num_envs, 3) world force split over both palms (the env leaves their applied force alone without pushes)."""
+    for hand in (env.hand_bodies[0], env.hand_bodies[1]):
+        env.world.xfrc_applied[:, hand, :3] = force / 2
+
+
+@torch.inference_mode()
+def run(env: ColaEnv, policy: Policy, seconds: float, force_at) -> Trace:
+    """Steps for `seconds`, the palm force at time t being `force_at(t)` (a 3-vector, world frame)."""
+    obs = env.reset()
+    rows = []
+    for k in range(int(round(seconds / env.dt))):
+        t = k * env.dt
+        f = torch.as_tensor(np.asarray(force_at(t), dtype=np.float32), device=env.torch_device)
+        _push(env, f.expand(env.num_envs, 3))
+        obs, *_ = env.step(policy(obs))
+        rows.append((t, float(f.norm()), float(env.t_robot_lin_vel[:, 0].mean()), float(env.t_robot_height.mean())))
+    time, force, speed, height = (np.array(c) for c in zip(*rows, strict=True))
+    return Trace(time, force, speed, height)
+
+
+def force_ramp(env: ColaEnv, policy: Policy, seconds: float = 10.0, max_force: float = 40.0) -> Trace:
+    """A forward palm force rising linearly from 0 to `max_force` over `seconds`."""
+    return run(env, policy, seconds, lambda t: (max_force * t / seconds, 0.0, 0.0))
+
+
+def onset_force(trace: Trace, speed: float = FOLLOW_SPEED, hold: float = FOLLOW_SECONDS) -> float | None:
+    """The force when the forward speed first rises above `speed` and stays there for `hold` s (None: never)."""
+    dt = float(trace.time[1] - trace.time[0]) if len(trace.time) > 1 else 1.0
+    need = max(int(round(hold / dt)), 1)
+    above = trace.forward_speed > speed
+    run_len = 0
+    for i, a in enumerate(above):
+        run_len = run_len + 1 if a else 0
+        if run_len == need:
+            return float(trace.force[i - need + 1])
+    return None
+
+
+def vertical(env: ColaEnv, policy: Policy, forces=(0.0, 10.0, 20.0), seconds: float = 5.0) -> dict[float, Trace]:
+    """Constant upward palm forces, one run each."""
+    return {f: run(env, policy, seconds, lambda t, f=f: (0.0, 0.0, f)) for f in forces}
+
+
+def plot_force_ramp(traces: dict[str, Trace], path: str) -> None:
+    """Forward speed against palm force, one line per policy, with each policy's onset marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, tr in traces.items():
+        (line,) = ax.plot(tr.force, tr.forward_speed, label=name)
+        onset = onset_force(tr)
+        if onset is not None:
+            ax.axvline(onset, color=line.get_color(), linestyle=":", linewidth=1)
+    ax.axhline(FOLLOW_SPEED, color="grey", linewidth=0.5)
+    ax.set(xlabel="palm force (N)", ylabel="base forward speed (m/s)", title="force ramp: when the robot follows")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_vertical(traces: dict[str, dict[float, Trace]], path: str) -> None:
+    """Pelvis height over time under each upward palm force, one panel per policy."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(traces), figsize=(4 * len(traces), 3.5), squeeze=False, sharey=True)
+    for ax, (name, runs) in zip(axes[0], traces.items(), strict=True):
+        for force, tr in runs.items():
+            ax.plot(tr.time, tr.height, label=f"{force:g} N up")
+        ax.set(title=name, xlabel="time (s)")
+        ax.legend()
+    axes[0][0].set_ylabel("pelvis height (m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

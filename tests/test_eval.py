@@ -1,0 +1,98 @@
+"""The evaluation harness: determinism, known errors read back, the sweeps' onset detection, plots written."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from cola_warp.eval import carry, sweeps
+from cola_warp.eval.__main__ import main
+from cola_warp.eval.wbc import evaluate_tracking
+from cola_warp.tasks.config import PushConfig, RandomizationConfig, stage_config
+from cola_warp.tasks.env import ColaEnv
+from cola_warp.viz.policy import zero_policy
+
+WBC = Path(__file__).resolve().parent.parent / "checkpoints" / "wbc" / "latest.pt"
+
+
+def test_carry_table_is_deterministic(capsys):
+    cases = carry.scenarios(("box",), ("follower",), ("flat",), ("nominal", "heavy"))
+    policies = {"zeros": zero_policy}
+    run = lambda: carry.evaluate(policies, {"zeros": "student"}, cases, [1, 2], 2, 0.5, "cpu")  # noqa: E731
+    first, second = run(), run()
+    assert first == second
+    table = carry.markdown(first, by_scenario=True)
+    assert table.count("\n") == 1 + 1 + len(cases) and "Avg E.F." in table
+    heavy = first["zeros"]["scenarios"]["box/follower/flat/heavy"]
+    assert all(np.isfinite(v[0]) for v in heavy.values())
+
+
+class Holder:
+    """A hand-built 'policy' that keeps the robot at its reset pose (moving it forward at `speed` once `go()` says
+    so), by writing the state before each step; its actions are zeros."""
+
+    def __init__(self, env, go=lambda: False, speed: float = 0.0):
+        self.env, self.go, self.speed, self.anchor = env, go, speed, None
+
+    def __call__(self, obs):
+        w = self.env.world
+        if self.anchor is None:
+            self.anchor = w.qpos.clone()
+        if self.go():
+            self.anchor[:, 0] += self.speed * self.env.dt
+        w.qpos.copy_(self.anchor)
+        w.qvel.zero_()
+        w.qvel[:, 0] = self.speed if self.go() else 0.0
+        return torch.zeros(self.env.num_envs, 29)
+
+
+def test_wbc_eval_reads_a_known_error():
+    """Held at its reset pose, the robot's errors are the commands' own sizes, worked out here from the goals the
+    env drew (physics at decimation 1, so that the held state barely moves within a step)."""
+    env = ColaEnv(stage_config("wbc", num_envs=4, seed=3, decimation=1, pushes=PushConfig(max_force=0.0),
+                               randomization=RandomizationConfig.off()))  # fmt: skip
+    hold, goals = Holder(env), []
+
+    def policy(obs):
+        goals.append(env.t_goal.clone())
+        return hold(obs)
+
+    result = evaluate_tracking(env, policy, seconds=1.0)
+    g = torch.stack(goals)  # (steps, worlds, 4) as the policy saw them
+    assert result.survival == 1.0
+    assert result.lin_vel_err == pytest.approx(float(g[..., :2].norm(dim=-1).mean()), abs=0.01)
+    assert result.ang_vel_err == pytest.approx(float(g[..., 2].abs().mean()), abs=0.01)
+    held = hold.anchor[:, 2]
+    assert result.height_err == pytest.approx(float((held - g[..., 3]).abs().mean()), abs=0.005)
+
+
+def test_onset_force_of_a_synthetic_trace():
+    t = np.arange(0, 10, 0.02)
+    force = 4.0 * t
+    speed = np.where(force > 18.0, 0.3, 0.0)
+    speed[(force > 10) & (force < 10.3)] = 0.5  # a blip shorter than the hold time is no onset
+    tr = sweeps.Trace(t, force, speed, np.zeros_like(t))
+    assert sweeps.onset_force(tr) == pytest.approx(18.0, abs=0.1)
+    assert sweeps.onset_force(sweeps.Trace(t, force, np.zeros_like(t), np.zeros_like(t))) is None
+
+
+def test_force_ramp_detects_a_scripted_policy_starting_at_a_known_force():
+    """A hand-built policy that holds the robot until the palm force reaches 15 N, then walks it forward at
+    0.3 m/s: the sweep reports an onset at 15 N (to a step of the ramp)."""
+    env = sweeps.sweep_env(2, "cpu", 1, 10)
+    hand = env.hand_bodies[0]
+    scripted = Holder(env, go=lambda: float(env.world.xfrc_applied[0, hand, 0]) * 2 >= 15.0, speed=0.3)
+    onset = sweeps.onset_force(sweeps.force_ramp(env, scripted, seconds=6.0, max_force=24.0))
+    assert onset == pytest.approx(15.0, abs=0.2)
+    held = Holder(env)  # never moves: no onset
+    assert sweeps.onset_force(sweeps.force_ramp(env, held, seconds=2.0, max_force=24.0)) is None
+
+
+@pytest.mark.skipif(not WBC.is_file(), reason="needs the committed stage-1 weights")
+def test_sweep_cli_writes_plots(tmp_path, capsys):
+    assert main(["sweep", "--policy", f"wbc={WBC}", "--num-envs", "1", "--out", str(tmp_path)]) == 0
+    for name in ("force_ramp.png", "vertical.png"):
+        png = tmp_path / name
+        assert png.is_file() and png.stat().st_size > 10_000
+    assert "pelvis" in capsys.readouterr().out
