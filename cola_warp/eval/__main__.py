@@ -98,6 +98,10 @@ def _wbc(args) -> int:
     for name, r in rows.items():
         cells = " | ".join(f"{r[k]:.3f}" for k in ("lin_vel_err", "ang_vel_err", "height_err", "survival"))
         print(f"| {name} | {cells} |")
+    print("\n| command | share of steps | lin vel err | yaw rate err | height err |\n|---|---|---|---|---|")
+    for kind, r in result.by_command.items():
+        cells = " | ".join(f"{r[k]:.3f}" for k in ("lin_vel_err", "ang_vel_err", "height_err"))
+        print(f"| {kind} | {r['share']:.2f} | {cells} |")
     print(f"{result.worlds} worlds, {result.seconds:g} s, seed {args.seed}, deterministic (actor mean), no pushes")
     _write(args.json, rows)
     return 0

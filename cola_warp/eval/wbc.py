@@ -7,7 +7,7 @@ yaw rate |w_z - G_wz| and pelvis height |z - G_h|. `reference` gives the same er
 stands still at the keyframe height without turning, under the same command distribution.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -27,6 +27,24 @@ class TrackingResult:
     survival: float
     worlds: int
     seconds: float
+    by_command: dict[str, dict[str, float]] = field(default_factory=dict)
+    """Per kind of command (standing, forward, backward, lateral, turning; height low < 0.6 m, mid, high >= 0.75 m):
+    the three errors and the share of alive steps it covers."""
+
+
+COMMAND_KINDS = ("standing", "forward", "backward", "lateral", "turning", "height low", "height mid", "height high")
+
+
+def command_kinds(goal: torch.Tensor) -> torch.Tensor:
+    """(n, 8) bool: the kinds of each world's command (a velocity kind by its largest entry, and a height bin)."""
+    v = goal[:, :3].abs()
+    standing = v.sum(dim=1) <= 1e-3
+    largest = v.argmax(dim=1)
+    moving = ~standing
+    h = goal[:, 3]
+    return torch.stack([standing, moving & (largest == 0) & (goal[:, 0] > 0), moving & (largest == 0) & (goal[:, 0] <= 0),
+                        moving & (largest == 1), moving & (largest == 2), h < 0.6, (h >= 0.6) & (h < 0.75),
+                        h >= 0.75], dim=1)  # fmt: skip
 
 
 def wbc_env(num_envs: int, device: str, seed: int, history: int | None = None) -> ColaEnv:
@@ -43,6 +61,8 @@ def evaluate_tracking(env: ColaEnv, policy: Policy, seconds: float | None = None
     alive = torch.ones(env.num_envs, dtype=torch.bool, device=env.torch_device)
     sums = torch.zeros(3, device=env.torch_device)
     count = torch.zeros((), device=env.torch_device)
+    kind_sums = torch.zeros(len(COMMAND_KINDS), 3, device=env.torch_device)
+    kind_count = torch.zeros(len(COMMAND_KINDS), device=env.torch_device)
     for _ in range(steps):
         goal = env.t_goal.clone()  # the command the policy acted on
         obs, _, done, _ = env.step(policy(obs))
@@ -57,8 +77,16 @@ def evaluate_tracking(env: ColaEnv, policy: Policy, seconds: float | None = None
         live = alive & ~done.bool()
         sums += (errs * live).sum(dim=1)
         count += live.sum()
+        kinds = command_kinds(goal) & live[:, None]
+        kind_sums += kinds.T.float() @ errs.T
+        kind_count += kinds.sum(dim=0)
     means = (sums / count.clamp(min=1)).tolist()
-    return TrackingResult(*means, survival=float(alive.float().mean()), worlds=env.num_envs, seconds=steps * env.dt)
+    per_kind = (kind_sums / kind_count.clamp(min=1)[:, None]).tolist()
+    share = (kind_count / count.clamp(min=1)).tolist()
+    by_command = {k: {"lin_vel_err": e[0], "ang_vel_err": e[1], "height_err": e[2], "share": f}
+                  for k, e, f in zip(COMMAND_KINDS, per_kind, share, strict=True)}  # fmt: skip
+    return TrackingResult(*means, survival=float(alive.float().mean()), worlds=env.num_envs, seconds=steps * env.dt,
+                          by_command=by_command)  # fmt: skip
 
 
 def reference(commands: CommandConfig, nominal_height: float) -> TrackingResult:
