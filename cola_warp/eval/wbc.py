@@ -42,9 +42,9 @@ def command_kinds(goal: torch.Tensor) -> torch.Tensor:
     largest = v.argmax(dim=1)
     moving = ~standing
     h = goal[:, 3]
-    return torch.stack([standing, moving & (largest == 0) & (goal[:, 0] > 0), moving & (largest == 0) & (goal[:, 0] <= 0),
-                        moving & (largest == 1), moving & (largest == 2), h < 0.6, (h >= 0.6) & (h < 0.75),
-                        h >= 0.75], dim=1)  # fmt: skip
+    ahead, lateral, turning = moving & (largest == 0), moving & (largest == 1), moving & (largest == 2)
+    return torch.stack([standing, ahead & (goal[:, 0] > 0), ahead & (goal[:, 0] <= 0), lateral, turning, h < 0.6,
+                        (h >= 0.6) & (h < 0.75), h >= 0.75], dim=1)  # fmt: skip
 
 
 def wbc_env(num_envs: int, device: str, seed: int, history: int | None = None) -> ColaEnv:
