@@ -7,6 +7,7 @@ import torch
 import warp as wp
 from conftest import hold_commands, make_env
 
+from cola_warp.assets.scene import OBJECT_JOINTS
 from cola_warp.kernels import rewards as K_rew
 from cola_warp.kernels import state as K_state
 from cola_warp.kernels import support as K_sup
@@ -169,7 +170,8 @@ def test_interaction_force_reading_replaces_the_weld_rows(scenes):
     env = make_env("box", scene=scene, decimation=1)
     env.reset()
     _anchored_steps(env, int(1.0 / env.dt), applied_vx=4.0)
-    slide = env.obj_slide_dof
+    m = scene.model
+    slide = m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINTS[0])]
     old = (wp.to_torch(env.world.data.qfrc_passive)[0, slide] + env.world.qfrc_constraint[0, slide]).item()
     new = env.t_carry_force[0, 0].item()
     assert new > 60.0, new

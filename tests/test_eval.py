@@ -99,7 +99,6 @@ def test_force_ramp_detects_a_scripted_policy_starting_at_a_known_force():
     assert sweeps.onset_force(sweeps.force_ramp(env, held, seconds=2.0, max_force=24.0)) is None
 
 
-@pytest.mark.skipif(not WBC.is_file(), reason="needs the committed stage-1 weights")
 def test_sweep_cli_writes_plots(tmp_path, capsys):
     assert main(["sweep", "--policy", f"wbc={WBC}", "--num-envs", "1", "--out", str(tmp_path)]) == 0
     for name in ("force_ramp.png", "vertical.png"):

@@ -52,15 +52,17 @@ def _fail(message: str) -> int:
     return 2
 
 
-def _named(specs: list[str]) -> dict[str, str]:
+def _named(specs: list[str]) -> dict[str, tuple[str, dict]]:
+    """NAME=PATH specs -> {name: (path, the layout recorded in it)}, each file read once."""
     out = {}
     for spec in specs:
         name, sep, path = spec.partition("=")
         if not sep or not name or not path:
             raise ValueError(f"--policy {spec!r} is not NAME=PATH")
-        if checkpoint_layout(path) is None:
+        layout = checkpoint_layout(path)
+        if layout is None:
             raise ValueError(f"{path} is not a readable cola_warp checkpoint or export (no layout recorded)")
-        out[name] = path
+        out[name] = (path, layout)
     return out
 
 
@@ -108,13 +110,12 @@ def _wbc(args) -> int:
 
 
 def _carry(args) -> int:
-    paths = _named(args.policy)
-    layouts = {n: checkpoint_layout(p) for n, p in paths.items()}
-    stage = {n: "teacher" if lay["stage"] == "teacher" else "student" for n, lay in layouts.items()}
+    named = _named(args.policy)
+    stage = {n: "teacher" if lay["stage"] == "teacher" else "student" for n, (_, lay) in named.items()}
     cases = carry.scenarios(tuple(args.objects), tuple(args.modes), tuple(args.terrains), tuple(args.masses))
-    results = carry.evaluate({n: _loader(p, stage[n]) for n, p in paths.items()}, stage, cases, args.seeds,
+    results = carry.evaluate({n: _loader(p, stage[n]) for n, (p, _) in named.items()}, stage, cases, args.seeds,
                              args.num_envs, args.seconds, args.device,
-                             history={n: lay["history"] for n, lay in layouts.items()})  # fmt: skip
+                             history={n: lay["history"] for n, (_, lay) in named.items()})  # fmt: skip
     print(carry.markdown(results, args.by_scenario))
     print(f"{len(cases)} scenarios x {len(args.seeds)} seeds, {args.num_envs} worlds, {args.seconds:g} s, actor mean")
     _write(args.json, results)
@@ -122,13 +123,13 @@ def _carry(args) -> int:
 
 
 def _sweep(args) -> int:
-    paths = _named(args.policy)
+    named = _named(args.policy)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ramps, verticals, summary = {}, {}, {}
-    for name, path in paths.items():
-        env = sweeps.sweep_env(args.num_envs, args.device, args.seed, checkpoint_layout(path)["history"])
-        policy, _ = load_policy(path, env, "wbc" if checkpoint_layout(path)["stage"] == "wbc" else "student")
+    for name, (path, layout) in named.items():
+        env = sweeps.sweep_env(args.num_envs, args.device, args.seed, layout["history"])
+        policy, _ = load_policy(path, env, "wbc" if layout["stage"] == "wbc" else "student")
         ramps[name] = sweeps.force_ramp(env, policy, max_force=args.max_force)
         verticals[name] = sweeps.vertical(env, policy)
         last_2s = int(round(2.0 / env.dt))

@@ -84,13 +84,19 @@ def vertical(env: ColaEnv, policy: Policy, forces=(0.0, 10.0, 20.0), seconds: fl
     return {f: run(env, policy, seconds, lambda t, f=f: (0.0, 0.0, f)) for f in forces}
 
 
-def plot_force_ramp(traces: dict[str, Trace], path: str) -> None:
-    """Forward speed against palm force, one line per policy, with each policy's onset marked."""
+def _pyplot():
+    """matplotlib's pyplot on the file-only Agg backend (imported only when a plot is drawn)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def plot_force_ramp(traces: dict[str, Trace], path: str) -> None:
+    """Forward speed against palm force, one line per policy, with each policy's onset marked."""
+    plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, tr in traces.items():
         (line,) = ax.plot(tr.force, tr.forward_speed, label=name)
@@ -107,11 +113,7 @@ def plot_force_ramp(traces: dict[str, Trace], path: str) -> None:
 
 def plot_vertical(traces: dict[str, dict[float, Trace]], path: str) -> None:
     """Pelvis height over time under each upward palm force, one panel per policy."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     fig, axes = plt.subplots(1, len(traces), figsize=(4 * len(traces), 3.5), squeeze=False, sharey=True)
     for ax, (name, runs) in zip(axes[0], traces.items(), strict=True):
         for force, tr in runs.items():

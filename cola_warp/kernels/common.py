@@ -10,6 +10,15 @@ def qpos_quat(qpos: wp.array2d[float], w: int, adr: int) -> wp.quat:
 
 
 @wp.func
+def write_yaw_quat(qpos: wp.array2d[float], w: int, adr: int, yaw: float):
+    """qpos[w, adr:adr+4] = the w-first quaternion of a pure yaw (a level free body turned about world z)."""
+    qpos[w, adr] = wp.cos(0.5 * yaw)
+    qpos[w, adr + 1] = 0.0
+    qpos[w, adr + 2] = 0.0
+    qpos[w, adr + 3] = wp.sin(0.5 * yaw)
+
+
+@wp.func
 def mj_quat(q: wp.quat) -> wp.quat:
     """A MuJoCo-ordered (w, x, y, z) quaternion read as vec4 into warp's (x, y, z, w) order."""
     return wp.quat(q[1], q[2], q[3], q[0])

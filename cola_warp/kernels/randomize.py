@@ -5,6 +5,7 @@ delay ring. Every draw comes from the world's own RNG stream."""
 import warp as wp
 
 from cola_warp.kernels.commands import uniform
+from cola_warp.kernels.common import write_yaw_quat
 
 wp.set_module_options({"enable_backward": False})
 
@@ -133,12 +134,8 @@ def yaw_carry_set(
     dy = qpos[w, support_qpos + 1] - qpos[w, 1]
     qpos[w, support_qpos] = qpos[w, 0] + c * dx - s * dy
     qpos[w, support_qpos + 1] = qpos[w, 1] + s * dx + c * dy
-    for adr in range(2):
-        a = adr * support_qpos
-        qpos[w, a + 3] = wp.cos(0.5 * yaw)
-        qpos[w, a + 4] = 0.0
-        qpos[w, a + 5] = 0.0
-        qpos[w, a + 6] = wp.sin(0.5 * yaw)
+    write_yaw_quat(qpos, w, 3, yaw)  # the robot's root
+    write_yaw_quat(qpos, w, support_qpos + 3, yaw)  # the human's hands
 
 
 @wp.kernel

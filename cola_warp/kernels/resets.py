@@ -4,6 +4,7 @@ its geometry in the batched model fields), support-body gains and controller sta
 import warp as wp
 
 from cola_warp.kernels.commands import uniform
+from cola_warp.kernels.common import write_yaw_quat
 from cola_warp.kernels.support import SupportState
 
 wp.set_module_options({"enable_backward": False})
@@ -33,10 +34,7 @@ def randomize_robot(
         qpos[w, 0] = qpos[w, 0] + uniform(rng, w, -root[0], root[0])
         qpos[w, 1] = qpos[w, 1] + uniform(rng, w, -root[0], root[0])
         yaw = uniform(rng, w, -root[1], root[1])
-        qpos[w, 3] = wp.cos(0.5 * yaw)
-        qpos[w, 4] = 0.0
-        qpos[w, 5] = 0.0
-        qpos[w, 6] = wp.sin(0.5 * yaw)
+        write_yaw_quat(qpos, w, 3, yaw)
         for i in range(6):
             qvel[w, i] = uniform(rng, w, -root[2], root[2])
     air_time[w, 0] = 0.0

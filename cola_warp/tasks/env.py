@@ -120,13 +120,13 @@ class ColaEnv:
         if self.has_object:
             self.obj_body, self.support_body = _body(m, "object"), _body(m, "support")
             j0 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, OBJECT_JOINTS[0])
-            self.obj_first_joint, self.obj_slide_dof = j0, int(m.jnt_dofadr[j0])
+            self.obj_first_joint = j0
             sj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "support_free")
             self.support_qpos, self.support_qvel = int(m.jnt_qposadr[sj]), int(m.jnt_dofadr[sj])
             self.obj_first_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "object_box0")
         else:
             self.obj_body = self.support_body = -1
-            self.obj_first_joint = self.obj_slide_dof = self.support_qpos = self.support_qvel = 0
+            self.obj_first_joint = self.support_qpos = self.support_qvel = 0
             self.obj_first_geom = 0
 
     def _ground(self) -> K_common.Ground:
@@ -369,8 +369,8 @@ class ColaEnv:
                 wp.vec2(*sp.gain_range), d.qpos, m.body_mass, m.body_inertia, m.body_ipos, m.body_pos, m.geom_size,
                 m.geom_pos, m.geom_rbound, m.geom_aabb, m.jnt_pos, v["obj_length"], v["obj_mass"], v["load_share"],
                 v["gains"], self.support_state, self.carry_state.force_sum])  # fmt: skip
-            if cfg.randomization.root_yaw > 0:
-                wp.launch(K_rand.yaw_carry_set, self.num_envs, inputs=[mask, self.rng, cfg.randomization.root_yaw,
+            if rz.root_yaw > 0:
+                wp.launch(K_rand.yaw_carry_set, self.num_envs, inputs=[mask, self.rng, rz.root_yaw,
                           self.support_qpos, d.qpos, v["set_yaw"], self.support_state.yaw_ref])  # fmt: skip
 
     def _post_physics(self) -> None:
