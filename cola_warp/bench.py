@@ -45,10 +45,12 @@ def _worst_solver_iterations(fn: Callable[[], object], data, calls: int = 20) ->
     return worst / calls
 
 
-def time_physics(scene: SceneConfig, num_worlds: int, device: str, steps: int) -> tuple[float, float]:
+def time_physics(scene: SceneConfig, num_worlds: int, device: str, steps: int, buffers: dict | None = None
+                 ) -> tuple[float, float]:  # fmt: skip
     """(world-steps/s, worst solver iterations) of the captured physics step (decimation 1), robot holding the
-    keyframe targets."""
-    world = World(build_scene(scene), WorldConfig(num_worlds=num_worlds, device=device, decimation=1))
+    keyframe targets; `buffers` may set nconmax and njmax."""
+    cfg = WorldConfig(num_worlds=num_worlds, device=device, decimation=1, **(buffers or {}))
+    world = World(build_scene(scene), cfg)
     world.reset()
     for _ in range(10):
         world.step()
@@ -88,10 +90,11 @@ def time_same_states(env: ColaEnv, steps: int, repeats: int = 4) -> tuple[float,
     return n / t_env, n * world.decimation / t_phys
 
 
-def _env(scene: SceneConfig, num_worlds: int, device: str, randomized: bool = True) -> ColaEnv:
+def _env(scene: SceneConfig, num_worlds: int, device: str, randomized: bool = True, buffers: dict | None = None
+         ) -> ColaEnv:  # fmt: skip
     """The bench's env (one per scene, shared by the env measurements), as trained (domain randomization on) or
     with nominal physics, stepped twice so that both alternating step graphs are captured before timing."""
-    common = dict(num_envs=num_worlds, device=device)
+    common = dict(num_envs=num_worlds, device=device, **(buffers or {}))
     cfg = replace(carry_config(scene.object, **common), scene=scene) if scene.object else wbc_config(**common)
     cfg = replace(cfg, scene=scene)
     if not randomized:
@@ -129,6 +132,9 @@ def fuzz(env: ColaEnv, steps: int, seed: int = 0, burst_every: int = 50, burst_s
     g = torch.Generator(device=dev).manual_seed(seed)
     extreme = torch.tensor([1e3, -1e3, float("inf"), float("nan")], device=dev)
     counts = torch.zeros(3, dtype=torch.int64, device=dev)  # diverged, overflow, non-finite
+    data = env.world.data
+    nefc, nacon = wp.to_torch(data.nefc), wp.to_torch(data.nacon)
+    peak = torch.zeros(2, dtype=torch.int64, device=dev)  # most rows in one world, most contacts in all worlds
     env.reset()
     start = time.perf_counter()
     for k in range(steps):
@@ -142,11 +148,14 @@ def fuzz(env: ColaEnv, steps: int, seed: int = 0, burst_every: int = 50, burst_s
         counts[0] += (ended & (env.t_failures[:, 2] == 1)).sum()
         counts[1] += (ended & (env.t_failures[:, 3] == 1)).sum()
         counts[2] += (~torch.isfinite(reward)).sum() + sum((~torch.isfinite(v)).sum() for v in obs.values())
+        torch.maximum(peak, torch.stack([nefc.max(), nacon[0]]).to(torch.int64), out=peak)
     wp.synchronize_device(env.device)
     seconds = time.perf_counter() - start
     diverged, overflow, nonfinite = counts.tolist()
+    rows, contacts = peak.tolist()
     return {"world_steps": n * steps, "diverged_resets": diverged, "overflow_resets": overflow,
-            "non_finite_values": nonfinite, "seconds": seconds}  # fmt: skip
+            "non_finite_values": nonfinite, "seconds": seconds, "njmax": env.world.njmax, "peak_rows": rows,
+            "naconmax": data.naconmax, "peak_contacts": contacts}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -167,9 +176,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
     )
     p.add_argument("--compare-randomization", action="store_true",
                    help="also time each scene with nominal physics on flat ground")  # fmt: skip
+    p.add_argument("--nconmax", type=int, default=None, help="contacts per world (default: sized from the scene)")
+    p.add_argument("--njmax", type=int, default=None, help="constraint rows per world (default: sized from the scene)")
     p.add_argument("--compare-object-collision", action="store_true",
                    help="also time each carry scene with the object colliding with the floor only")  # fmt: skip
     args = p.parse_args(argv)
+    for name in ("nconmax", "njmax"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            p.error(f"--{name} must be at least 1, got {getattr(args, name)}")
+    buffers = {k: v for k, v in (("nconmax", args.nconmax), ("njmax", args.njmax)) if v is not None}
+    args.buffers = buffers
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     if args.fuzz:
         return _fuzz_main(args)
@@ -186,9 +202,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
             scenes += [(f"{name}/nominal", SceneConfig(object=None if name == "none" else name), False)
                        for name in args.objects]  # fmt: skip
         for name, scene, randomized in scenes:
-            phys, phys_iters = time_physics(scene, n, args.device, steps * decimation)
+            phys, phys_iters = time_physics(scene, n, args.device, steps * decimation, args.buffers)
             row = {"scene": name, "worlds": n, "physics_steps_per_s": phys, "physics_solver_iterations": phys_iters}
-            env = _env(scene, n, args.device, randomized) if not args.physics_only or args.breakdown else None
+            needs_env = not args.physics_only or args.breakdown
+            env = _env(scene, n, args.device, randomized, args.buffers) if needs_env else None
             if not args.physics_only:
                 rate, env_iters = time_env(env, steps)
                 row.update(env_steps_per_s=rate, ratio=rate * decimation / phys, env_solver_iterations=env_iters)
@@ -223,14 +240,16 @@ def _fuzz_main(args) -> list[dict]:
     rows = []
     for n in args.num_worlds:
         steps = args.fuzz_steps or (max(10**7 // n, 1) if args.device.startswith("cuda") else 200)
-        for stage, cfg in (("wbc", wbc_config(num_envs=n, device=args.device)),
-                           ("teacher/mixed", carry_config("mixed", num_envs=n, device=args.device))):  # fmt: skip
+        common = dict(num_envs=n, device=args.device, **args.buffers)
+        for stage, cfg in (("wbc", wbc_config(**common)), ("teacher/mixed", carry_config("mixed", **common))):
             row = {"env": stage, "worlds": n, **fuzz(ColaEnv(cfg), steps)}
             rows.append(row)
             if not args.json:
                 print(f"fuzz {stage:>13} {n:>6} worlds  {row['world_steps']:>12,} world-steps  {row['seconds']:.0f} s  "
                       f"diverged resets {row['diverged_resets']}  overflow resets {row['overflow_resets']}  "
-                      f"non-finite values {row['non_finite_values']}", flush=True)  # fmt: skip
+                      f"non-finite values {row['non_finite_values']}  peak rows {row['peak_rows']}/{row['njmax']} "
+                      f"in one world  peak contacts {row['peak_contacts']:,}/{row['naconmax']:,} in all",
+                      flush=True)  # fmt: skip
     if args.json:
         print(json.dumps(rows, indent=1))
     return rows

@@ -39,15 +39,52 @@ class WorldConfig:
     decimation: int = 4
     """Physics steps per `step()` call."""
     nconmax: int | None = None
-    """Contacts allocated per world; None picks a size for the scene."""
+    """Contacts allocated per world; None sizes it from the scene (`buffer_sizes`)."""
     njmax: int | None = None
-    """Constraint rows allocated per world; None picks a size for the scene."""
+    """Constraint rows allocated per world; None sizes it from the scene (`buffer_sizes`)."""
     capture: bool = True
     """Capture `step()` and `reset()` as graphs (False runs kernel by kernel, for debugging)."""
     max_speed: float = 1e3
     """A world whose |qvel| exceeds this (or that is non-finite) is flagged as diverged."""
     batched_fields: tuple[str, ...] = ()
     """Model fields given one row per world besides the object's (domain randomization)."""
+
+
+PLANE_CONTACTS = {mujoco.mjtGeom.mjGEOM_SPHERE: 1, mujoco.mjtGeom.mjGEOM_CAPSULE: 2,
+                  mujoco.mjtGeom.mjGEOM_ELLIPSOID: 1, mujoco.mjtGeom.mjGEOM_CYLINDER: 4, mujoco.mjtGeom.mjGEOM_BOX: 4,
+                  mujoco.mjtGeom.mjGEOM_MESH: 4}  # fmt: skip
+"""Most contacts MuJoCo's collider makes between a plane and a geom of each type."""
+GROUND_TYPES = (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)
+
+
+def constraint_rows_without_contacts(mjm: mujoco.MjModel) -> int:
+    """Most constraint rows a world can have without contacts: every limited joint at a limit (one row; two for a
+    ball), every equality (weld 6, connect 3, joint/tendon 1), every DoF and tendon with friction loss, every
+    limited tendon."""
+    limited = mjm.jnt_limited.astype(bool)
+    ball = mjm.jnt_type == mujoco.mjtJoint.mjJNT_BALL
+    eq_rows = {mujoco.mjtEq.mjEQ_WELD: 6, mujoco.mjtEq.mjEQ_CONNECT: 3}
+    rows = int(limited.sum() + (limited & ball).sum())
+    rows += sum(eq_rows.get(int(t), 1) for t in mjm.eq_type)
+    rows += int((mjm.dof_frictionloss > 0).sum() + (mjm.tendon_frictionloss > 0).sum() + mjm.tendon_limited.sum())
+    return rows
+
+
+def buffer_sizes(mjm: mujoco.MjModel) -> tuple[int, int]:
+    """(nconmax, njmax) for one world of a scene: room for every colliding geom lying on the ground at once (the
+    most contacts a plane makes with its type) plus four contacts per geom of a body tree other than the robot's
+    (an object pressed against the robot), and for the constraint rows of all those contacts (pyramidal cones:
+    2 (condim - 1) rows each; elliptic: condim) on top of `constraint_rows_without_contacts`."""
+    collides = (mjm.geom_contype != 0) | (mjm.geom_conaffinity != 0)
+    on_ground = [PLANE_CONTACTS.get(int(t), 4) for t, c in zip(mjm.geom_type, collides, strict=True)
+                 if c and int(t) not in GROUND_TYPES]  # fmt: skip
+    root_of = mjm.body_rootid[mjm.geom_bodyid]
+    robot_root = int(mjm.body_rootid[1]) if mjm.nbody > 1 else 0
+    object_geoms = int((collides & (root_of != 0) & (root_of != robot_root)).sum())
+    nconmax = sum(on_ground) + 4 * object_geoms
+    condim = int(mjm.geom_condim.max()) if mjm.ngeom else 1
+    per_contact = condim if mjm.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else max(2 * (condim - 1), 1)
+    return nconmax, per_contact * nconmax + constraint_rows_without_contacts(mjm)
 
 
 def check_device(device: str) -> str:
@@ -119,8 +156,8 @@ class World:
         self.device = check_device(cfg.device)
         self.num_worlds, self.decimation = cfg.num_worlds, cfg.decimation
         n = cfg.num_worlds
-        nconmax = cfg.nconmax or (64 if scene.has_object else 48)
-        njmax = cfg.njmax or (4 * nconmax + 40)
+        scene_nconmax, scene_njmax = buffer_sizes(self.mjm)
+        self.nconmax, self.njmax = cfg.nconmax or scene_nconmax, cfg.njmax or scene_njmax
         mjd = mujoco.MjData(self.mjm)
         mujoco.mj_resetDataKeyframe(self.mjm, mjd, 0)
         mujoco.mj_forward(self.mjm, mjd)
@@ -132,7 +169,7 @@ class World:
             # no device prints (one per world per step would flood the terminal): worlds that lose contacts or
             # constraint rows are flagged in `bad`, reset and counted by the env (`term_overflow`)
             self.model.opt.warn_overflow = 0
-            self.data = mjw.put_data(self.mjm, mjd, nworld=n, nconmax=nconmax, njmax=njmax)
+            self.data = mjw.put_data(self.mjm, mjd, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
             self.reset_mask = wp.zeros(n, dtype=wp.int32)
             self.bad = wp.zeros(n, dtype=wp.int32)
         self.pre_physics: list[Callable[[], None]] = []

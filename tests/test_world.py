@@ -8,7 +8,7 @@ import torch
 import warp as wp
 
 from cola_warp.assets.scene import SceneConfig, build_scene
-from cola_warp.world import World, WorldConfig, check_device
+from cola_warp.world import World, WorldConfig, buffer_sizes, check_device, constraint_rows_without_contacts
 
 
 @pytest.fixture(scope="module")
@@ -140,3 +140,35 @@ def test_scene_compile_error_carries_mujoco_message(monkeypatch):
     with pytest.raises(ValueError, match="scene failed to compile: ") as err:
         build_scene(SceneConfig(object=None))
     assert "no_such_body" in str(err.value)
+
+
+@pytest.mark.parametrize("obj", [None, "desk"])
+def test_rows_without_contacts_match_native_mujoco(obj):
+    """Every limited joint driven past its upper limit, contacts off: MuJoCo's own nefc is the count."""
+    m = build_scene(SceneConfig(object=obj)).model
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    for j in range(m.njnt):
+        if m.jnt_limited[j] and int(m.jnt_type[j]) in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
+            d.qpos[m.jnt_qposadr[j]] = m.jnt_range[j, 1] + 0.1
+    mujoco.mj_forward(m, d)
+    assert d.nefc == constraint_rows_without_contacts(m)
+    assert (obj is None) == (d.nefc == 29)  # the G1's 29 joints; the carry scene adds the welds and support joint
+
+
+@pytest.mark.parametrize("obj", [None, "desk"])
+def test_buffer_sizes_hold_a_fallen_robot(obj):
+    """A limp G1 (with its object) collapsed on the floor in native MuJoCo fits the sized buffers with room."""
+    m = build_scene(SceneConfig(object=obj)).model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    d.ctrl[:] = 0.0
+    nconmax, njmax = buffer_sizes(m)
+    most_con = most_efc = 0
+    for _ in range(int(3.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        most_con, most_efc = max(most_con, d.ncon), max(most_efc, d.nefc)
+    assert 0 < most_con < nconmax and 0 < most_efc < njmax
+    per_contact = 2 * (int(m.geom_condim.max()) - 1)
+    assert njmax == per_contact * nconmax + constraint_rows_without_contacts(m)

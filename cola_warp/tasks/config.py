@@ -343,9 +343,9 @@ class TaskConfig:
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     """Domain randomization (physics, delay, observation noise, base kicks, reset root)."""
     nconmax: int | None = None
-    """Contacts per world (None: the world's default)."""
+    """Contacts per world (None: sized from the scene, `world.buffer_sizes`)."""
     njmax: int | None = None
-    """Constraint rows per world (None: the world's default)."""
+    """Constraint rows per world (None: sized from the scene, `world.buffer_sizes`)."""
 
     def __post_init__(self) -> None:
         if self.mode not in ("follower", "leader"):
