@@ -96,7 +96,18 @@ def test_applied_velocity_is_tracked_in_the_world_frame_with_a_yawed_object():
     # the reward: the object's centre of mass moving at the applied velocity, whatever the object's heading
     n = 1
     robot = K_state.RobotState()
-    per_foot = ("foot_pos", "foot_vel", "foot_contact", "grasp_pos", "grasp_quat")
+    per_foot = (
+        "foot_pos",
+        "foot_vel",
+        "foot_contact",
+        "foot_height",
+        "air_time",
+        "contact_time",
+        "swing_reached",
+        "knee_pos",
+        "grasp_pos",
+        "grasp_quat",
+    )
     for name, var in K_state.RobotState.vars.items():
         setattr(robot, name, wp.zeros((n, 2) if name in per_foot else n, dtype=var.type.dtype, device="cpu"))
     carry = K_state.CarryState()
@@ -115,7 +126,7 @@ def test_applied_velocity_is_tracked_in_the_world_frame_with_a_yawed_object():
         wp.array([[0.5, 0.0, 0.0, 0.8]], dtype=float, device="cpu"), wp.zeros((1, 2), dtype=wp.transform, device="cpu"),
         z(1, 29), z(1, 29), z(29), wp.zeros(29, dtype=int, device="cpu"), z(29), z(29),
         wp.zeros(1, dtype=wp.int32, device="cpu"), wp.array(weights, dtype=float, device="cpu"), 1.0, 1],
-        outputs=[z(1, 2), terms, z(1), z(1, K_rew.NUM_TERMS)], device="cpu")  # fmt: skip
+        outputs=[terms, z(1), z(1, K_rew.NUM_TERMS)], device="cpu")  # fmt: skip
     assert terms.numpy()[0, K_rew.TERM["obj_lin_vel"]] == pytest.approx(1.0)
 
 

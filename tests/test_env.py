@@ -317,3 +317,39 @@ def test_carry_set_is_yawed_as_a_whole(scenes):
 
 def _zero4():
     return torch.zeros(4, 29)
+
+
+def test_stepping_shaping_on_a_lifted_leg():
+    """Ordered to walk: a G1 standing on both feet pays the swing-height penalty for feet on the floor
+    (0.5 x dt x (0.093 - 0.02 - h_foot), h_foot ~ 0) and earns no air time; one that lifts its left leg earns
+    air time in single stance, rising by 0.18 x dt x dt a step up to the 0.4 s cap, and no penalty once the foot is
+    at swing height. The keyframe stance is inside the feet and knee distance bounds."""
+    from cola_warp.kernels import rewards as K_rew
+
+    env = ColaEnv(stage_config("wbc", num_envs=2, resets=ResetConfig(joint_noise=0.0), pushes=PushConfig(max_force=0),
+                               randomization=RandomizationConfig.off()))  # fmt: skip
+    env.reset()
+    actions = torch.zeros(2, 29)
+    for joint, delta in (("left_hip_pitch_joint", -0.8), ("left_knee_joint", 1.2)):
+        j = env.joint_names.index(joint)
+        actions[1, j] = delta / float(env.action_scale[j])
+    w, dt, term = env.cfg.rewards, env.dt, K_rew.TERM
+    air, swing, reached = [], [], False
+    for _ in range(25):
+        env.t_goal[:] = torch.tensor([0.5, 0.0, 0.0, 0.75])
+        env.step(actions)
+        h = env.t_robot_foot_height[0]
+        assert torch.all(h.abs() < 0.005) and torch.all(env.t_robot_foot_contact[0] == 1)
+        expected = w.feet_height * dt * (0.093 - 0.02 - h.max().item())
+        assert env.t_terms[0, term["feet_height"]].item() == pytest.approx(expected, rel=0.02)
+        assert env.t_terms[0, term["feet_air_time"]].item() == 0.0
+        for name in ("feet_too_near", "feet_too_far", "knees_too_near", "knees_too_far", "fly"):
+            assert env.t_terms[0, term[name]].item() == 0.0, name
+        air.append(env.t_terms[1, term["feet_air_time"]].item())
+        swing.append(env.t_terms[1, term["feet_height"]].item())
+        reached |= bool(env.t_robot_swing_reached[1, 0])
+    steps = np.diff(air)
+    rising = steps[steps > 0]
+    assert len(rising) >= 10 and rising == pytest.approx(w.feet_air_time * dt * dt, rel=0.05)
+    assert max(air) == pytest.approx(w.feet_air_time * dt * 0.4, rel=1e-3)
+    assert reached and swing[-1] == 0.0

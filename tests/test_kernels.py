@@ -187,7 +187,7 @@ def test_observation_noise_and_root_reset():
     q0 = qpos.numpy().copy()
     qv = wp.zeros((n, 35), dtype=float, device=DEV)
     wp.launch(K_reset.randomize_robot, n, inputs=[arr(np.ones(n), wp.int32), rng, 0.0, 29, wp.vec3(0.5, np.pi, 0.5),
-              qpos, qv, wp.zeros(n, dtype=wp.int32, device=DEV), arr(np.zeros((n, 2)))], device=DEV)  # fmt: skip
+              qpos, qv, wp.zeros(n, dtype=wp.int32, device=DEV)], device=DEV)  # fmt: skip
     q = qpos.numpy()
     assert np.all(np.abs(q[:, :2] - q0[:, :2]) <= 0.5 + 1e-6) and np.ptp(q[:, 0]) > 0
     np.testing.assert_allclose(q[:, 2], q0[:, 2])
@@ -266,7 +266,7 @@ def test_draws_within_a_kernel_are_independent():
     wp.launch(K_cmd.init_rng, n, inputs=[3], outputs=[rng], device=DEV)
     wp.launch(K_reset.randomize_robot, n, inputs=[arr(np.ones(n), wp.int32), rng, 0.05, 29, wp.vec3(0.0), qpos,
               wp.zeros((n, 35), dtype=float, device=DEV),
-              wp.zeros(n, dtype=wp.int32, device=DEV), arr(np.ones((n, 2)))], device=DEV)  # fmt: skip
+              wp.zeros(n, dtype=wp.int32, device=DEV)], device=DEV)  # fmt: skip
     noise = qpos.numpy()[:, 7:] - q0[:, 7:]
     assert len(np.unique(np.round(noise[0], 6))) == 29
 
@@ -316,17 +316,16 @@ def test_randomize_robot_and_push():
     qpos = arr(q0)
     rng = wp.zeros(n, dtype=wp.uint32, device=DEV)
     wp.launch(K_cmd.init_rng, n, inputs=[3], outputs=[rng], device=DEV)
-    fresh, air = wp.zeros(n, dtype=wp.int32, device=DEV), arr(np.ones((n, 2)))
+    fresh = wp.zeros(n, dtype=wp.int32, device=DEV)
     mask = np.array([1, 0, 1, 0], np.int32)
     wp.launch(K_reset.randomize_robot, n, inputs=[arr(mask, wp.int32), rng, 0.05, 29, wp.vec3(0.0), qpos,
-              wp.zeros((n, 35), dtype=float, device=DEV), fresh, air], device=DEV)  # fmt: skip
+              wp.zeros((n, 35), dtype=float, device=DEV), fresh], device=DEV)  # fmt: skip
     q = qpos.numpy()
     np.testing.assert_array_equal(fresh.numpy(), mask)
     np.testing.assert_array_equal(q[:, :7], q0[:, :7])
     np.testing.assert_array_equal(q[[1, 3]], q0[[1, 3]])
     d = q[[0, 2], 7:] - q0[[0, 2], 7:]
     assert np.all(np.abs(d) <= 0.05 + 1e-6) and np.any(d != 0)
-    np.testing.assert_array_equal(air.numpy(), [[0, 0], [1, 1], [0, 0], [1, 1]])
     xfrc = wp.zeros((n, 5), dtype=wp.spatial_vector, device=DEV)
     wp.launch(K_reset.push_hands, n, inputs=[rng, 1.0, 20.0, wp.vec2i(1, 3)], outputs=[xfrc], device=DEV)
     x = xfrc.numpy()

@@ -21,7 +21,8 @@ from cola_warp.tasks.config import RewardWeights
 DEV = "cpu"
 RNG = np.random.default_rng(1)
 ROBOT = {"lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
-         "foot_vel": (2, 3), "foot_contact": (2,), "grasp_pos": (2, 3), "grasp_quat": (2, 4)}  # fmt: skip
+         "foot_vel": (2, 3), "foot_contact": (2,), "foot_height": (2,), "air_time": (2,), "contact_time": (2,),
+         "swing_reached": (2,), "knee_pos": (2, 3), "grasp_pos": (2, 3), "grasp_quat": (2, 4)}  # fmt: skip
 CARRY = {"robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
          "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)}  # fmt: skip
 
@@ -187,19 +188,22 @@ def test_derive_state():
     qpos[:, 0] = [0.0, 2.0, 3.0, 0.5]
     qvel = rand(n, 19)
     xpos, xipos, site = rand(n, nbody, 3), rand(n, nbody, 3), rand(n, nsite, 3)
-    site[:, 0, 2] = 0.01  # left foot on the ground, right one lifted
+    site[:, 0, 2] = 0.01  # left foot on the ground, right one lifted (at swing height in world 2)
     site[:, 1, 2] = 0.3
+    site[2, 1, 2] = 0.1 + K_state.SWING_HEIGHT
     xq = quat_xyzw(n * nbody).reshape(n, nbody, 4)
     xquat = xq[..., [3, 0, 1, 2]]
     fresh = np.array([0, 1, 0, 0], np.int32)
     length = rand(n, lo=0.5, hi=1.5)
-    robot, r0 = struct(K_state.RobotState, ROBOT, n)
+    timers = {"air_time": rand(n, 2, lo=0, hi=1), "contact_time": rand(n, 2, lo=0, hi=1)}
+    robot, r0 = struct(K_state.RobotState, ROBOT, n, timers)
     carry, c0 = struct(K_state.CarryState, CARRY, n, {"quat": quat_xyzw(n)})
     slope = (1.0, 0.1)
+    qpos[2, 0] = site[2, 1, 0] = 2.0  # on the slope, 0.1 m up
     wp.launch(K_state.derive_state, n, inputs=[
         arr(qpos), arr(qvel), arr(xpos, wp.vec3), arr(xquat, wp.quat), arr(xipos, wp.vec3), arr(site, wp.vec3),
-        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), 4, 13, 4, dt, _ramp(*slope), arr(length), arr(fresh, wp.int32),
-        robot, carry], device=DEV)  # fmt: skip
+        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), wp.vec2i(3, 5), 4, 13, 4, dt, _ramp(*slope), arr(length),
+        arr(fresh, wp.int32), robot, carry], device=DEV)  # fmt: skip
     rot = Rotation.from_quat(q)
     ground = lambda x: np.maximum(0.0, (x - slope[0]) * slope[1])  # noqa: E731
     np.testing.assert_allclose(robot.lin_vel.numpy(), qvel[:, :3], rtol=1e-6)
@@ -208,6 +212,17 @@ def test_derive_state():
     np.testing.assert_allclose(robot.height.numpy(), qpos[:, 2] - ground(qpos[:, 0]), rtol=1e-5)
     contact = site[:, :2, 2] - ground(site[:, :2, 0]) < K_state.CONTACT_HEIGHT
     np.testing.assert_array_equal(robot.foot_contact.numpy(), contact)
+    np.testing.assert_allclose(robot.foot_height.numpy(), site[:, :2, 2] - ground(site[:, :2, 0]), rtol=1e-5)
+    np.testing.assert_allclose(robot.knee_pos.numpy(), xpos[:, [3, 5]], rtol=1e-6)
+    # gait timers as Isaac Lab's contact sensor keeps them; a just-reset world starts from zero
+    air, on = r0["air_time"].copy(), r0["contact_time"].copy()
+    air[1], on[1] = 0.0, 0.0
+    np.testing.assert_allclose(robot.air_time.numpy(), np.where(contact, 0.0, air + dt), rtol=1e-6)
+    np.testing.assert_allclose(robot.contact_time.numpy(), np.where(contact, on + dt, 0.0), rtol=1e-6)
+    reached = np.where(contact, 0, r0["swing_reached"])
+    reached[1] = 0
+    reached[2, 1] = 1  # lifted to within the tolerance of the swing height
+    np.testing.assert_array_equal(robot.swing_reached.numpy(), reached)
     fv = (site[:, :2] - r0["foot_pos"]) / dt
     fv[1] = 0.0
     np.testing.assert_allclose(robot.foot_vel.numpy(), fv, rtol=1e-4, atol=1e-4)
@@ -264,14 +279,13 @@ def test_compute_rewards():
     lo, hi = rand(j, lo=-0.5, hi=-0.2), rand(j, lo=0.2, hi=0.5)
     term = np.array([0, 1, 0, 0, 1, 0], np.int32)
     weights = rand(K_rew.NUM_TERMS, lo=-2, hi=2)
-    air0 = rand(n, 2, lo=0, hi=0.6)
     for has_object in (0, 1):
-        air, terms = arr(air0), wp.zeros((n, K_rew.NUM_TERMS), dtype=float, device=DEV)
+        terms = wp.zeros((n, K_rew.NUM_TERMS), dtype=float, device=DEV)
         reward, sums = wp.zeros(n, dtype=float, device=DEV), arr(np.ones((n, K_rew.NUM_TERMS)))
         wp.launch(K_rew.compute_rewards, n, inputs=[
             arr(qpos), arr(qvel), arr(qacc), arr(tau), robot, carry, arr(gd, wp.vec3), arr(gqd, wp.quat), arr(goal),
             arr(applied), arr(ee, wp.transform), arr(last), arr(prev), arr(default), arr(group, int), arr(lo),
-            arr(hi), arr(term, wp.int32), arr(weights), dt, has_object], outputs=[air, terms, reward, sums],
+            arr(hi), arr(term, wp.int32), arr(weights), dt, has_object], outputs=[terms, reward, sums],
             device=DEV)  # fmt: skip
         val = {}
         yaw = yaw_of(q)
@@ -304,8 +318,17 @@ def test_compute_rewards():
         contact = r["foot_contact"].astype(bool)
         val["feet_slip"] = ((r["foot_vel"][..., :2] ** 2).sum(2) * contact).sum(1)
         cmd = applied if has_object else goal
-        moving = (np.abs(cmd[:, :3]).sum(1) > 0.1)[:, None]
-        val["feet_air_time"] = (np.minimum(air0, 0.4) * contact * (air0 > 0) * moving).sum(1)
+        speed = np.linalg.norm(cmd[:, :2], axis=1)
+        mode_time = np.where(contact, r["contact_time"], r["air_time"])
+        single = contact.sum(1) == 1
+        val["feet_air_time"] = np.where(single & (speed > 0.1), np.minimum(mode_time.min(1), 0.4), 0.0)
+        gap = np.where(r["swing_reached"] == 1, 0.0, np.abs(r["foot_height"] - K_state.SWING_HEIGHT))
+        val["feet_height"] = np.where(speed + np.abs(cmd[:, 2]) > 0.1, np.maximum(gap.min(1) - 0.02, 0), 0.0)
+        val["fly"] = (contact.sum(1) == 0).astype(float)
+        feet = np.linalg.norm(r["foot_pos"][:, 0] - r["foot_pos"][:, 1], axis=1)
+        knees = np.linalg.norm(r["knee_pos"][:, 0] - r["knee_pos"][:, 1], axis=1)
+        val["feet_too_near"], val["feet_too_far"] = np.maximum(0.2 - feet, 0), np.maximum(feet - 0.42, 0)
+        val["knees_too_near"], val["knees_too_far"] = np.maximum(0.18 - knees, 0), np.maximum(knees - 0.4, 0)
         val["termination"] = term.astype(float)
         for name in ("obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height", "support_force"):
             val[name] = np.zeros(n)
@@ -322,7 +345,6 @@ def test_compute_rewards():
             np.testing.assert_allclose(got[:, k], val[name] * weights[k] * dt, rtol=2e-4, atol=1e-6, err_msg=name)
         np.testing.assert_allclose(reward.numpy(), got.sum(1), rtol=1e-4, atol=1e-5)
         np.testing.assert_allclose(sums.numpy(), 1.0 + got, rtol=1e-5)
-        np.testing.assert_allclose(air.numpy(), np.where(contact, 0.0, air0 + dt), rtol=1e-6)
 
 
 # -- terminations ------------------------------------------------------------------------------------------
@@ -478,8 +500,7 @@ def test_privileged_frame_tail_and_critic():
     np.testing.assert_allclose(t[:, 4:], applied[:, 2:])
     # critic: local base velocity, height, force in the heading frame, the same foot contact flag as the rewards
     out = wp.zeros((n, K_obs.CRITIC_DIM), dtype=float, device=DEV)
-    air = rand(n, 2, lo=0, hi=1)
-    wp.launch(K_obs.critic_extras, n, inputs=[arr(qpos), arr(qvel), robot, carry, 1, arr(air), arr(fresh, wp.int32),
+    wp.launch(K_obs.critic_extras, n, inputs=[arr(qpos), arr(qvel), robot, carry, 1, arr(fresh, wp.int32),
               _ramp(1.0, 0.0)], outputs=[out], device=DEV)  # fmt: skip
     o = out.numpy()
     np.testing.assert_allclose(o[:, :3], Rotation.from_quat(q).inv().apply(qvel[:, :3]), rtol=1e-4, atol=1e-5)
@@ -488,7 +509,8 @@ def test_privileged_frame_tail_and_critic():
     np.testing.assert_allclose(o[live, 4:6], head[live].inv().apply(c["force"][live])[:, :2] * 0.01, atol=1e-6)
     np.testing.assert_array_equal(o[live, 6:8], r["foot_contact"][live])
     np.testing.assert_array_equal(o[1, 4:8], [0, 0, 1, 1])  # just reset: at rest, standing
-    np.testing.assert_allclose(o[:, 8:], air)
+    np.testing.assert_allclose(o[live, 8:], r["air_time"][live])
+    np.testing.assert_array_equal(o[1, 8:], 0.0)
 
 
 # -- object reset ------------------------------------------------------------------------------------------

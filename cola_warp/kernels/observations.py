@@ -191,7 +191,6 @@ def critic_extras(
     robot: RobotState,
     carry: CarryState,
     has_object: int,
-    air_time: wp.array2d[float],
     fresh: wp.array[wp.int32],
     ground: Ground,
     out: wp.array2d[float],
@@ -212,4 +211,4 @@ def critic_extras(
     out[w, 5] = force[1]
     for f in range(2):
         out[w, 6 + f] = wp.where(new, 1.0, float(robot.foot_contact[w, f]))
-        out[w, 8 + f] = air_time[w, f]
+        out[w, 8 + f] = wp.where(new, 0.0, robot.air_time[w, f])

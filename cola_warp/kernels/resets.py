@@ -20,7 +20,6 @@ def randomize_robot(
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
     fresh: wp.array[wp.int32],
-    air_time: wp.array2d[float],
 ):
     """Joint noise; root = (± x/y offset m, ± yaw rad, ± linear and angular velocity per component) about the
     keyframe (which is level and heads +x)."""
@@ -37,8 +36,6 @@ def randomize_robot(
         write_yaw_quat(qpos, w, 3, yaw)
         for i in range(6):
             qvel[w, i] = uniform(rng, w, -root[2], root[2])
-    air_time[w, 0] = 0.0
-    air_time[w, 1] = 0.0
 
 
 @wp.kernel

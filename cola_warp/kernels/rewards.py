@@ -7,7 +7,7 @@ for the kernel); each term value is multiplied by its weight and the policy dt.
 import warp as wp
 
 from cola_warp.kernels.common import phi, qpos_quat, yaw_of, yaw_quat
-from cola_warp.kernels.state import CarryState, RobotState
+from cola_warp.kernels.state import SWING_HEIGHT, SWING_TOLERANCE, CarryState, RobotState
 from cola_warp.tasks.config import RewardWeights
 
 wp.set_module_options({"enable_backward": False})
@@ -19,6 +19,8 @@ HEIGHT_DEADBAND = 0.02
 HEIGHT_SCALE = 0.0625  # (0.25)^2, the release's std of its height and EE terms
 TRACK_SCALE = 0.25  # (0.5)^2, the release's std of its velocity tracking
 AIR_TIME_CAP = 0.4
+MOVING_COMMAND = 0.1  # a command above this asks for steps (m/s; rad/s added for the swing-height term)
+FEET_NEAR, FEET_FAR, KNEES_NEAR, KNEES_FAR = 0.2, 0.42, 0.18, 0.4  # the release's phase-1 distances, m
 # joint groups of the deviation terms (`deviation_group` per joint)
 DEV_NONE, DEV_HIP, DEV_ARMS, DEV_WAIST_YAW = 0, 1, 2, 3
 
@@ -31,6 +33,8 @@ ORIENTATION, ACTION_RATE, JOINT_ACC, ENERGY = _S["orientation"], _S["action_rate
 JOINT_LIMITS, DEVIATION_HIP, DEVIATION_ARMS = _S["joint_limits"], _S["deviation_hip"], _S["deviation_arms"]
 DEVIATION_WAIST_YAW, FEET_SLIP, FEET_AIR_TIME = _S["deviation_waist_yaw"], _S["feet_slip"], _S["feet_air_time"]
 STAND_STILL, TERMINATION = _S["stand_still"], _S["termination"]
+FEET_HEIGHT, FLY, FEET_TOO_NEAR, FEET_TOO_FAR = _S["feet_height"], _S["fly"], _S["feet_too_near"], _S["feet_too_far"]
+KNEES_TOO_NEAR, KNEES_TOO_FAR = _S["knees_too_near"], _S["knees_too_far"]
 OBJ_LIN_VEL, OBJ_YAW_VEL, OBJ_Z_VEL = _S["obj_lin_vel"], _S["obj_yaw_vel"], _S["obj_z_vel"]
 END_HEIGHT, SUPPORT_FORCE = _S["end_height"], _S["support_force"]
 TermVector = wp.types.vector(length=NUM_TERMS, dtype=float)
@@ -66,7 +70,6 @@ def compute_rewards(
     weights: wp.array[float],
     dt: float,
     has_object: int,
-    air_time: wp.array2d[float],
     terms: wp.array2d[float],
     reward: wp.array[float],
     episode_sums: wp.array2d[float],
@@ -133,23 +136,38 @@ def compute_rewards(
         motion = wp.dot(v, v) + wp.dot(wb, wb) + (qd2 + rate) / float(nj)
         val[STAND_STILL] = wp.exp(-motion / TRACK_SCALE)
 
-    # feet
-    slip = float(0.0)
-    air = float(0.0)
-    moving = wp.abs(goal[w, 0]) + wp.abs(goal[w, 1]) + wp.abs(goal[w, 2]) > 0.1
+    # feet (goal for the WBC, the human's applied velocity in the carry env)
+    cmd = wp.vec3(goal[w, 0], goal[w, 1], goal[w, 2])
     if has_object != 0:
-        moving = wp.abs(applied[w, 0]) + wp.abs(applied[w, 1]) + wp.abs(applied[w, 2]) > 0.1
+        cmd = wp.vec3(applied[w, 0], applied[w, 1], applied[w, 2])
+    steps_asked = wp.length(wp.vec2(cmd[0], cmd[1])) > MOVING_COMMAND
+    swing_asked = wp.length(wp.vec2(cmd[0], cmd[1])) + wp.abs(cmd[2]) > MOVING_COMMAND
+    slip = float(0.0)
+    in_contact = int(0)
+    mode_time = wp.vec2(0.0)
+    swing_gap = wp.vec2(0.0)
     for f in range(2):
         if robot.foot_contact[w, f] != 0:
             fv = robot.foot_vel[w, f]
             slip += fv[0] * fv[0] + fv[1] * fv[1]
-            if air_time[w, f] > 0.0 and moving:
-                air += wp.min(air_time[w, f], AIR_TIME_CAP)
-            air_time[w, f] = 0.0
+            in_contact += 1
+            mode_time[f] = robot.contact_time[w, f]
         else:
-            air_time[w, f] = air_time[w, f] + dt
+            mode_time[f] = robot.air_time[w, f]
+        if robot.swing_reached[w, f] == 0:
+            swing_gap[f] = wp.abs(robot.foot_height[w, f] - SWING_HEIGHT)
     val[FEET_SLIP] = slip
-    val[FEET_AIR_TIME] = air
+    if in_contact == 1 and steps_asked:
+        val[FEET_AIR_TIME] = wp.min(wp.min(mode_time[0], mode_time[1]), AIR_TIME_CAP)
+    if swing_asked:
+        val[FEET_HEIGHT] = wp.max(wp.min(swing_gap[0], swing_gap[1]) - SWING_TOLERANCE, 0.0)
+    val[FLY] = wp.where(in_contact == 0, 1.0, 0.0)
+    feet = wp.length(robot.foot_pos[w, 0] - robot.foot_pos[w, 1])
+    knees = wp.length(robot.knee_pos[w, 0] - robot.knee_pos[w, 1])
+    val[FEET_TOO_NEAR] = wp.max(FEET_NEAR - feet, 0.0)
+    val[FEET_TOO_FAR] = wp.max(feet - FEET_FAR, 0.0)
+    val[KNEES_TOO_NEAR] = wp.max(KNEES_NEAR - knees, 0.0)
+    val[KNEES_TOO_FAR] = wp.max(knees - KNEES_FAR, 0.0)
     val[TERMINATION] = float(terminated[w])
 
     if has_object != 0:

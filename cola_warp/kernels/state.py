@@ -11,6 +11,11 @@ wp.set_module_options({"enable_backward": False})
 
 CONTACT_HEIGHT = 0.04
 """A foot whose site is less than this above the terrain is in contact, m."""
+SWING_HEIGHT = 0.093
+"""Height above the terrain a swinging foot site should reach, m: the release's 0.13 m for the ankle-roll link
+origin, less the site's 0.037 m below that origin."""
+SWING_TOLERANCE = 0.02
+"""A swinging foot within this of SWING_HEIGHT has reached it, m (the release's threshold)."""
 
 
 @wp.struct
@@ -33,6 +38,16 @@ class RobotState:
     """Foot site velocities over the policy step, world."""
     foot_contact: wp.array2d[wp.int32]
     """1 where a foot site is within CONTACT_HEIGHT of the terrain (rewards and critic read the same flag)."""
+    foot_height: wp.array2d[float]
+    """Foot site height above the terrain below it, m."""
+    air_time: wp.array2d[float]
+    """Time since each foot left contact (0 while in contact), s."""
+    contact_time: wp.array2d[float]
+    """Time since each foot touched down (0 while in the air), s."""
+    swing_reached: wp.array2d[wp.int32]
+    """1 once a foot has come within SWING_TOLERANCE of SWING_HEIGHT in its current swing (0 in contact)."""
+    knee_pos: wp.array2d[wp.vec3]
+    """Knee link origins (left, right), world."""
     grasp_pos: wp.array2d[wp.vec3]
     """Grasp points (left, right) relative to the pelvis, pelvis frame."""
     grasp_quat: wp.array2d[wp.quat]
@@ -87,6 +102,24 @@ def accumulate_interaction_force(
     carry.force_sum[w] = carry.force_sum[w] + f + support_mass * (wp.vec3(0.0, 0.0, -gravity) - a)
 
 
+@wp.func
+def _gait_timers(robot: RobotState, w: int, f: int, contact: bool, new: bool, at_swing_height: bool, dt: float):
+    """Air and contact time of foot f (as Isaac Lab's contact sensor keeps them) and its swing-height flag."""
+    if new:
+        robot.air_time[w, f] = 0.0
+        robot.contact_time[w, f] = 0.0
+        robot.swing_reached[w, f] = 0
+    if contact:
+        robot.contact_time[w, f] = robot.contact_time[w, f] + dt
+        robot.air_time[w, f] = 0.0
+        robot.swing_reached[w, f] = 0
+    else:
+        robot.air_time[w, f] = robot.air_time[w, f] + dt
+        robot.contact_time[w, f] = 0.0
+        if at_swing_height:
+            robot.swing_reached[w, f] = 1
+
+
 @wp.kernel
 def derive_state(
     qpos: wp.array2d[float],
@@ -97,6 +130,7 @@ def derive_state(
     site_xpos: wp.array2d[wp.vec3],
     sites: wp.vec4i,
     hand_bodies: wp.vec2i,
+    knee_bodies: wp.vec2i,
     obj_body: int,
     support_qvel: int,
     substeps: int,
@@ -126,7 +160,12 @@ def derive_state(
         else:
             robot.foot_vel[w, f] = (p - robot.foot_pos[w, f]) / dt
         robot.foot_pos[w, f] = p
-        robot.foot_contact[w, f] = wp.where(p[2] - ground_height(ground, p[0], p[1]) < CONTACT_HEIGHT, 1, 0)
+        h = p[2] - ground_height(ground, p[0], p[1])
+        contact = h < CONTACT_HEIGHT
+        robot.foot_height[w, f] = h
+        robot.foot_contact[w, f] = wp.where(contact, 1, 0)
+        _gait_timers(robot, w, f, contact, new, wp.abs(h - SWING_HEIGHT) < SWING_TOLERANCE, dt)
+        robot.knee_pos[w, f] = xpos[w, knee_bodies[f]]
         robot.grasp_pos[w, f] = wp.quat_rotate_inv(q, site_xpos[w, sites[2 + f]] - root)
         hq = xquat[w, hand_bodies[f]]
         robot.grasp_quat[w, f] = q_inv * wp.normalize(wp.quat(hq[1], hq[2], hq[3], hq[0]))

@@ -98,7 +98,21 @@ class RewardWeights:
     feet_slip: float = -0.25
     """Sum over feet in contact of |v_foot,xy|^2."""
     feet_air_time: float = 0.18
-    """Sum over feet of min(air time, 0.4 s) at touch-down, while commanded to move (positive only)."""
+    """In single stance, min over feet of the time in its current mode (air or contact), capped at 0.4 s, while
+    commanded to move (|v_xy| > 0.1): Isaac Lab's feet_air_time_positive_biped, as the release uses it."""
+    feet_height: float = -0.5
+    """While commanded to move: min over feet not yet at swing height this swing of |h_foot - 0.093 m|, less
+    0.02 m (the release's penalty_feet_height, for the foot site instead of the ankle link)."""
+    fly: float = -1.0
+    """1 while neither foot is in contact."""
+    feet_too_near: float = -2.0
+    """max(0.2 m - |p_left foot - p_right foot|, 0)."""
+    feet_too_far: float = -2.0
+    """max(|p_left foot - p_right foot| - 0.42 m, 0)."""
+    knees_too_near: float = -1.0
+    """max(0.18 m - |p_left knee - p_right knee|, 0)."""
+    knees_too_far: float = -1.0
+    """max(|p_left knee - p_right knee| - 0.4 m, 0)."""
     stand_still: float = 0.2
     """exp(-(|v|^2 + |w|^2 + mean(qdot^2) + mean(da^2)) / 0.25) while the velocity command is zero (WBC)."""
     termination: float = -200.0

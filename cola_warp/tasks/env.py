@@ -102,6 +102,7 @@ class ColaEnv:
         self._physics_layout(m)
         self.sites = wp.vec4i(*(_site(m, s) for s in ("left_foot", "right_foot", *GRASP_SITES)))
         self.hand_bodies = wp.vec2i(*(_body(m, b) for b in PALM_BODIES))
+        self.knee_bodies = wp.vec2i(_body(m, "left_knee_link"), _body(m, "right_knee_link"))
         self.foot_bodies = [_body(m, b) for b in FOOT_BODIES]
         robot = m.body_rootid[m.geom_bodyid] == _body(m, "pelvis")
         feet = np.isin(m.geom_bodyid, self.foot_bodies)
@@ -183,7 +184,6 @@ class ColaEnv:
         self.t_step = z(n, dtype=torch.int32)
         self.t_grasp_default, self.t_grasp_quat_default = f32(self.grasp_default), f32(self.grasp_quat_default)
         self.t_fresh = torch.ones(n, dtype=torch.int32, device=dev)
-        self.t_air = z(n, 2)
         self.t_terms, self.t_reward = z(n, K_rew.NUM_TERMS), z(n)
         self.t_ep_sums, self.t_ep_done_sums = z(n, K_rew.NUM_TERMS), z(n, K_rew.NUM_TERMS)
         self.t_metric_sums, self.t_metrics_done = z(n, K_met.NUM_METRICS), z(n, K_met.NUM_METRICS)
@@ -212,7 +212,8 @@ class ColaEnv:
         # derived state, by name (torch tensors `robot_<field>` / `carry_<field>`, warp structs over them)
         self.robot_state = self._struct(K_state.RobotState, "robot", {
             "lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
-            "foot_vel": (2, 3), "foot_contact": (2,), "grasp_pos": (2, 3), "grasp_quat": (2, 4)})  # fmt: skip
+            "foot_vel": (2, 3), "foot_contact": (2,), "foot_height": (2,), "air_time": (2,), "contact_time": (2,),
+            "swing_reached": (2,), "knee_pos": (2, 3), "grasp_pos": (2, 3), "grasp_quat": (2, 4)})  # fmt: skip
         self.carry_state = self._struct(K_state.CarryState, "carry", {
             "robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
             "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)})  # fmt: skip
@@ -350,7 +351,7 @@ class ColaEnv:
         rz = cfg.randomization
         root = wp.vec3(rz.root_position, rz.root_yaw, rz.root_velocity) if not self.has_object else wp.vec3(0.0)
         wp.launch(K_reset.randomize_robot, self.num_envs, inputs=[mask, self.rng, cfg.resets.joint_noise,
-                  NUM_JOINTS, root, d.qpos, d.qvel, v["fresh"], v["air"]])  # fmt: skip
+                  NUM_JOINTS, root, d.qpos, d.qvel, v["fresh"]])  # fmt: skip
         if self.tiles is not None:
             wp.launch(K_cur.place_on_tiles, self.num_envs, inputs=[mask, self.tiles, self.ground, v["level"], d.qpos])
         wp.launch(K_rand.draw_delays, self.num_envs, inputs=[mask, self.rng, rz.action_delay, v["delay"]])
@@ -377,9 +378,9 @@ class ColaEnv:
         cfg, v, d = self.cfg, self.wv, self.world.data
         n, tc = self.num_envs, cfg.terminations
         wp.launch(K_state.derive_state, n, inputs=[
-            d.qpos, d.qvel, d.xpos, d.xquat, d.xipos, d.site_xpos, self.sites, self.hand_bodies, self.obj_body,
-            self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"], self.robot_state,
-            self.carry_state])  # fmt: skip
+            d.qpos, d.qvel, d.xpos, d.xquat, d.xipos, d.site_xpos, self.sites, self.hand_bodies, self.knee_bodies,
+            self.obj_body, self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"],
+            self.robot_state, self.carry_state])  # fmt: skip
         if tc.body_contact:
             con = d.contact
             wp.launch(K_term.flag_body_contacts, d.naconmax, inputs=[d.nacon, con.geom, con.dist, con.worldid,
@@ -393,7 +394,7 @@ class ColaEnv:
             d.qpos, d.qvel, d.qacc, d.actuator_force, self.robot_state, self.carry_state, v["grasp_default"],
             v["grasp_quat_default"], v["goal"], v["applied"], v["ee_goal"], v["last"], v["prev"], v["default"],
             v["deviation_group"], v["soft_lo"], v["soft_hi"], v["terminated"], v["weights"], self.dt,
-            self.has_object], outputs=[v["air"], v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
+            self.has_object], outputs=[v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
         wp.launch(K_met.accumulate_metrics, n, inputs=[d.qpos, self.robot_state, self.carry_state, v["goal"],
                   self.has_object], outputs=[v["metric_sums"]])  # fmt: skip
         self._close_episodes()
@@ -457,7 +458,7 @@ class ColaEnv:
             wp.launch(K_obs.command_tail, n, inputs=[d.qpos, v["goal"], v["ee_goal"], self.carry_state.com,
                       self.teacher_command_view, frames], outputs=[out["teacher_policy"]])  # fmt: skip
         wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, self.robot_state, self.carry_state, self.has_object,
-                  v["air"], v["fresh"], self.ground], outputs=[out["critic"]])  # fmt: skip
+                  v["fresh"], self.ground], outputs=[out["critic"]])  # fmt: skip
         wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])
 
     def _step_body(self, out: dict[str, wp.array]) -> None:
