@@ -47,7 +47,12 @@ class _Checkpointing:
         self.alg.load(ckpt, parts, True)
         self.current_learning_iteration = ckpt["iter"] + 1
         env_rng = ck.restore_rng(ckpt["infos"]["rng"])
-        self.vec.env.rng.assign(wp.array(env_rng, dtype=wp.uint32, device=self.vec.env.device))
+        env = self.vec.env
+        if len(env_rng) == env.num_envs:
+            env.rng.assign(wp.array(env_rng, dtype=wp.uint32, device=env.device))
+        else:  # the worlds' random streams belong to a run of another size: keep this run's seeds
+            print(f"[{self.layout['stage']}] {path} was saved with {len(env_rng)} worlds, this run has "
+                  f"{env.num_envs}: the worlds' random streams start from this run's seed", flush=True)  # fmt: skip
 
     def _one_line_log(self, original, **kw) -> None:
         lg = self.logger
