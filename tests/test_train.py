@@ -52,6 +52,16 @@ def test_resume_continues_iterations(chain, tmp_path):
     assert rows == [1, 2]
 
 
+def test_resume_with_another_world_count(chain, tmp_path, capsys):
+    """A 4-world checkpoint resumes in a 2-world run (as a GPU run resumes on a CPU): the weights go on, the worlds'
+    random streams start from the new run's seed, and the run says so."""
+    run = tmp_path / "wbc"
+    args = [*COMMON, "--num-envs", "2", "--max-iterations", "3"]
+    assert main(["wbc", *args, "--run-dir", str(run), "--resume", str(latest(chain["wbc"]))]) == 0
+    assert "saved with 4 worlds, this run has 2" in capsys.readouterr().out
+    assert torch.load(latest(run), weights_only=False)["iter"] == 2
+
+
 def test_kill_and_resume(tmp_path):
     """SIGKILL mid-run, resume from the newest checkpoint: every checkpoint loads, the count goes on, and
     progress.jsonl holds each iteration once, in order."""
