@@ -50,3 +50,15 @@ def zeros():
         return torch.zeros(n, 29)
 
     return z
+
+
+def flat_ground(device: str = "cpu"):
+    """The kernels' Ground struct for flat ground at z = 0."""
+    import warp as wp
+
+    from cola_warp.kernels.common import Ground
+
+    g = Ground()
+    g.slope_start, g.slope_tan, g.tiled = 0.0, 0.0, 0
+    g.heights, g.origin, g.resolution = wp.zeros((2, 2), dtype=float, device=device), wp.vec2(0.0, 0.0), 1.0
+    return g

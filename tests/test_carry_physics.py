@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
-from conftest import hold_commands, make_env
+from conftest import flat_ground, hold_commands, make_env
 
 from cola_warp.assets.scene import OBJECT_JOINTS
 from cola_warp.kernels import rewards as K_rew
@@ -90,7 +90,7 @@ def test_applied_velocity_is_tracked_in_the_world_frame_with_a_yawed_object():
     wp.launch(K_sup.support_wrench, 1, inputs=[
         wp.array(qpos, dtype=float, device="cpu"), wp.zeros((1, 6), dtype=float, device="cpu"), 0, 0, 0, 0.005, 9.81,
         gains, lim, 3.0, one(8.0), one(0.5), wp.array([[0.5, 0.0]], dtype=wp.vec2, device="cpu"), one(0.8), one(0.0),
-        state], outputs=[xfrc], device="cpu")  # fmt: skip
+        flat_ground(), state], outputs=[xfrc], device="cpu")  # fmt: skip
     f = xfrc.numpy()[0, 0]
     assert f[0] == pytest.approx(30 * 0.5, rel=1e-4) and abs(f[1]) < 1e-4
     # the reward: the object's centre of mass moving at the applied velocity, whatever the object's heading

@@ -151,10 +151,12 @@ def test_support_wrench(push):
     L, vals = _limits()
     state, _ = struct(K_sup.SupportState, {k: v.shape[1:] for k, v in st.items()}, n, st)
     xfrc = wp.zeros((n, 2), dtype=wp.spatial_vector, device=DEV)
+    qpos[:, 0] = rand(n, lo=0.0, hi=3.0)  # on and off a ramp: the height target is above the ground there
     wp.launch(K_sup.support_wrench, n, inputs=[
         arr(qpos), arr(qvel), 0, 0, 1, dt, grav, arr(gains), L, ms, arr(mo), arr(share), arr(tv, wp.vec2), arr(th),
-        arr(twz), state], outputs=[xfrc], device=DEV)  # fmt: skip
-    ref, new = _support_ref(qpos, qvel, gains, vals, ms, mo, share, tv, th, twz, st, dt, grav)
+        arr(twz), _ramp(1.0, 0.2), state], outputs=[xfrc], device=DEV)  # fmt: skip
+    above = th + np.maximum(qpos[:, 0] - 1.0, 0.0) * 0.2
+    ref, new = _support_ref(qpos, qvel, gains, vals, ms, mo, share, tv, above, twz, st, dt, grav)
     np.testing.assert_allclose(xfrc.numpy()[:, 1], ref, rtol=2e-4, atol=2e-3)
     np.testing.assert_array_equal(xfrc.numpy()[:, 0], 0.0)
     for k in st:
@@ -446,11 +448,14 @@ def test_command_tail(source):
     goal[:, 3] = rand(n, lo=0.3, hi=1.0)
     ee = np.concatenate([rand(n, 2, 3), quat_xyzw(2 * n).reshape(n, 2, 4)], axis=2)
     com = rand(n, 3, lo=0.3, hi=1.1)
+    qpos[:, 0] = rand(n, lo=0.0, hi=3.0)
+    ground = np.maximum(qpos[:, 0] - 1.0, 0.0) * 0.2  # a ramp under some robots
+    com[:, 2] += ground
     carry = source != 0
     out = wp.zeros((n, off + K_obs.COMMAND_DIM), dtype=float, device=DEV)
     view = _view(int(source != 2 and source != 3), int(not carry), int(carry), source)
-    wp.launch(K_obs.command_tail, n, inputs=[arr(qpos), arr(goal), arr(ee, wp.transform), arr(com, wp.vec3), view, off],
-              outputs=[out], device=DEV)  # fmt: skip
+    wp.launch(K_obs.command_tail, n, inputs=[arr(qpos), arr(goal), arr(ee, wp.transform), arr(com, wp.vec3), view,
+              _ramp(1.0, 0.2), off], outputs=[out], device=DEV)  # fmt: skip
     o = out.numpy()[:, off:]
     vel = goal[:, :3].copy()
     if carry:  # world frame, rotated into the heading frame
@@ -458,7 +463,7 @@ def test_command_tail(source):
     if source in (2, 3):  # follower: velocities hidden
         vel[:] = 0.0
     np.testing.assert_allclose(o[:, :3], vel, rtol=1e-4, atol=1e-5)
-    height = {0: goal[:, 3], 1: np.clip(goal[:, 3] - 0.09, 0.45, 0.9), 2: np.clip(com[:, 2] - 0.09, 0.45, 0.9),
+    height = {0: goal[:, 3], 1: np.clip(goal[:, 3] - 0.09, 0.45, 0.9), 2: np.clip(com[:, 2] - ground - 0.09, 0.45, 0.9),
               3: np.full(n, 0.78)}[source]  # fmt: skip
     np.testing.assert_allclose(o[:, 3], height, rtol=1e-5)
     if carry:

@@ -121,6 +121,30 @@ def test_levels_move_up_and_down():
     assert mean.numpy()[0] == pytest.approx(got.mean())
 
 
-def test_carry_env_refuses_tiles():
-    with pytest.raises(ValueError, match="stage 1 only"):
-        ColaEnv(stage_config("teacher", terrain="rough", num_envs=1))
+@pytest.mark.parametrize("terrain", ["pyramid", "rough"])
+def test_carry_set_spawns_on_its_tile(terrain):
+    """The carry env on tiles: robot, object and human move onto each world's tile together (turned as a set);
+    nothing of the robot or the object is inside the ground, and the human's height reference moved with its
+    hands (its target is then above the ground under it, `test_support_wrench`)."""
+    levels, n = 3, 6
+    cfg = stage_config("teacher", object="box", terrain=terrain, num_envs=n, resets=ResetConfig(joint_noise=0.0))
+    cfg = dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, terrain_levels=levels))
+    env = ColaEnv(cfg)
+    env.t_level.copy_(torch.arange(n, dtype=torch.int32) % levels)
+    env.reset()
+    m, grid = env.scene.model, env.scene.grid
+    d = mujoco.MjData(m)
+    pelvis = env.scene.body("pelvis")
+    solid = np.flatnonzero((m.body_rootid[m.geom_bodyid] != 0) & (m.geom_contype != 0))
+    s = env.support_qpos
+    for w in range(n):
+        d.qpos[:] = env.world.qpos[w].numpy()
+        mujoco.mj_forward(m, d)
+        centre = grid.tile_center(int(env.t_level[w]), w % len(grid.types))
+        assert np.linalg.norm(d.qpos[:2] - centre) < 1e-4
+        assert 0.5 < np.linalg.norm(d.qpos[s : s + 2] - centre) < 2.5  # the human stands on the same tile
+        floor = [c.dist for c in d.contact[: d.ncon] if (c.geom1 in solid) != (c.geom2 in solid)]
+        assert not floor or min(floor) > -0.002, (terrain, w, min(floor))
+        assert env.t_support_height_ref[w].item() == pytest.approx(d.qpos[s + 2], abs=1e-5)
+        assert d.qpos[2] - grid.height_at(*centre) == pytest.approx(env.scene.model.key_qpos[0, 2], abs=1e-4)
+    assert m.body_rootid[pelvis] == pelvis

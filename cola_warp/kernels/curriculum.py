@@ -36,16 +36,25 @@ def place_on_tiles(
     tiles: Tiles,
     ground: Ground,
     level: wp.array[int],
+    support_adr: int,
     qpos: wp.array2d[float],
+    height_ref: wp.array[float],
 ):
-    """Moves a reset world's root (drawn about the origin) onto its tile, its feet on the platform's ground."""
+    """Moves a reset world (drawn about the origin) onto its tile, the robot's feet on the platform's ground; in
+    the carry env (support_adr >= 0) the human's support body and its height reference move with it."""
     w = wp.tid()
     if mask[w] == 0:
         return
     c = tile_center(tiles, level[w], w % tiles.columns)
+    dz = ground_height(ground, c[0], c[1])
     qpos[w, 0] = qpos[w, 0] + c[0]
     qpos[w, 1] = qpos[w, 1] + c[1]
-    qpos[w, 2] = qpos[w, 2] + ground_height(ground, c[0], c[1])
+    qpos[w, 2] = qpos[w, 2] + dz
+    if support_adr >= 0:
+        qpos[w, support_adr] = qpos[w, support_adr] + c[0]
+        qpos[w, support_adr + 1] = qpos[w, support_adr + 1] + c[1]
+        qpos[w, support_adr + 2] = qpos[w, support_adr + 2] + dz
+        height_ref[w] = height_ref[w] + dz
 
 
 @wp.kernel

@@ -87,10 +87,12 @@ def command_tail(
     ee_goal: wp.array2d[wp.transform],
     obj_com: wp.array[wp.vec3],
     view: CommandView,
+    ground: Ground,
     offset: int,
     out: wp.array2d[float],
 ):
-    """Writes the command the policy sees at out[w, offset:offset + 18]."""
+    """Writes the command the policy sees at out[w, offset:offset + 18]. Heights are above the ground under the
+    robot (the object's centre of mass is measured from there)."""
     w = wp.tid()
     vel = wp.vec3(goal[w, 0], goal[w, 1], 0.0)
     if view.world_frame != 0:
@@ -102,7 +104,7 @@ def command_tail(
     if view.height_source == HEIGHT_FROM_CARRY_GOAL:
         h = goal[w, 3] + view.height_offset
     elif view.height_source == HEIGHT_FROM_OBJECT:
-        h = obj_com[w][2] + view.height_offset
+        h = obj_com[w][2] - ground_height(ground, qpos[w, 0], qpos[w, 1]) + view.height_offset
     elif view.height_source == HEIGHT_NOMINAL:
         h = view.nominal_height
     if view.height_source != HEIGHT_FROM_GOAL:

@@ -13,7 +13,7 @@ Every cap bounds what the human can put on the object; the effort is accumulated
 
 import warp as wp
 
-from cola_warp.kernels.common import qpos_quat, yaw_of
+from cola_warp.kernels.common import Ground, ground_height, qpos_quat, yaw_of
 
 wp.set_module_options({"enable_backward": False})
 
@@ -82,11 +82,14 @@ def support_wrench(
     target_vel: wp.array[wp.vec2],
     target_height: wp.array[float],
     target_yaw_rate: wp.array[float],
+    ground: Ground,
     state: SupportState,
     xfrc: wp.array2d[wp.spatial_vector],
 ):
     """The feed-forward weight is that of the support body plus `load_share` of the object's (the share a pin
-    at the human end carries statically: the centre of mass's fraction of the way to the robot)."""
+    at the human end carries statically: the centre of mass's fraction of the way to the robot). The height
+    target is above the ground under the support body: a human on a slope or a raised tile holds their hands
+    at their own height."""
     w = wp.tid()
     g = gains[w]
     q = qpos_quat(qpos, w, qpos_adr + 3)
@@ -121,7 +124,8 @@ def support_wrench(
     # height PD toward the slewed reference, plus feed-forward weight, total capped
     ff = (support_mass + load_share[w] * obj_mass[w]) * gravity
     h_ref = state.height_ref[w]
-    step = wp.clamp(target_height[w] - h_ref, -limits.height_slew * dt, limits.height_slew * dt)
+    target = target_height[w] + ground_height(ground, qpos[w, qpos_adr], qpos[w, qpos_adr + 1])
+    step = wp.clamp(target - h_ref, -limits.height_slew * dt, limits.height_slew * dt)
     h_ref = h_ref + step
     state.height_ref[w] = h_ref
     fz = wp.clamp(g[H_KP] * (h_ref - z) + g[H_KD] * (step / dt - v[2]) + ff, -limits.lift_cap, limits.lift_cap)

@@ -147,8 +147,6 @@ class ColaEnv:
         grid = self.scene.grid
         if grid is None:
             return None
-        if self.scene.has_object:
-            raise ValueError("tiled terrain is built for stage 1 only; the carry env takes 'flat' or 'slope'")
         t = K_cur.Tiles()
         t.origin, t.size, t.levels, t.columns = wp.vec2(*grid.origin), grid.tile_size, grid.levels, len(grid.types)
         return t
@@ -335,7 +333,7 @@ class ColaEnv:
         wp.launch(K_sup.support_wrench, self.num_envs, inputs=[
             d.qpos, d.qvel, self.support_qpos, self.support_qvel, self.support_body,
             float(self.scene.model.opt.timestep), g, v["gains"], self.support_limits, float(sc.support_mass),
-            v["obj_mass"], v["load_share"], v["applied_vel"], v["applied_height"], v["applied_wz"],
+            v["obj_mass"], v["load_share"], v["applied_vel"], v["applied_height"], v["applied_wz"], self.ground,
             self.support_state], outputs=[d.xfrc_applied])  # fmt: skip
 
     def _launch_interaction_force(self) -> None:
@@ -352,8 +350,6 @@ class ColaEnv:
         root = wp.vec3(rz.root_position, rz.root_yaw, rz.root_velocity) if not self.has_object else wp.vec3(0.0)
         wp.launch(K_reset.randomize_robot, self.num_envs, inputs=[mask, self.rng, cfg.resets.joint_noise,
                   NUM_JOINTS, root, d.qpos, d.qvel, v["fresh"]])  # fmt: skip
-        if self.tiles is not None:
-            wp.launch(K_cur.place_on_tiles, self.num_envs, inputs=[mask, self.tiles, self.ground, v["level"], d.qpos])
         wp.launch(K_rand.draw_delays, self.num_envs, inputs=[mask, self.rng, rz.action_delay, v["delay"]])
         if rz.physics:
             wp.launch(K_rand.randomize_physics, self.num_envs, inputs=[
@@ -373,6 +369,10 @@ class ColaEnv:
             if rz.root_yaw > 0:
                 wp.launch(K_rand.yaw_carry_set, self.num_envs, inputs=[mask, self.rng, rz.root_yaw,
                           self.support_qpos, d.qpos, v["set_yaw"], self.support_state.yaw_ref])  # fmt: skip
+        if self.tiles is not None:  # last: the set is drawn (and turned) about the origin, then moved onto its tile
+            support = self.support_qpos if self.has_object else -1
+            wp.launch(K_cur.place_on_tiles, self.num_envs, inputs=[mask, self.tiles, self.ground, v["level"], support,
+                      d.qpos, self.support_state.height_ref])  # fmt: skip
 
     def _post_physics(self) -> None:
         cfg, v, d = self.cfg, self.wv, self.world.data
@@ -442,7 +442,7 @@ class ColaEnv:
         wp.launch(K_hist.push_and_read, (n, K_obs.POLICY_FRAME), inputs=[v["policy_frame"], mask, self.head],
                   outputs=[v["policy_ring"], out["policy"]])  # fmt: skip
         wp.launch(K_obs.command_tail, n, inputs=[d.qpos, v["goal"], v["ee_goal"], self.carry_state.com,
-                  self.command_view, L * K_obs.POLICY_FRAME], outputs=[out["policy"]])  # fmt: skip
+                  self.command_view, self.ground, L * K_obs.POLICY_FRAME], outputs=[out["policy"]])  # fmt: skip
         if self.has_object:
             wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, self.carry_state, v["fresh"],
                       wp.vec3(*self.scene.robot_end), self.world.model.body_ipos, self.obj_body, v["set_yaw"]],
@@ -456,7 +456,7 @@ class ColaEnv:
             wp.launch(K_obs.copy_newest_frames, (n, frames), inputs=[out["policy"], skip],
                       outputs=[out["teacher_policy"]])  # fmt: skip
             wp.launch(K_obs.command_tail, n, inputs=[d.qpos, v["goal"], v["ee_goal"], self.carry_state.com,
-                      self.teacher_command_view, frames], outputs=[out["teacher_policy"]])  # fmt: skip
+                      self.teacher_command_view, self.ground, frames], outputs=[out["teacher_policy"]])  # fmt: skip
         wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, self.robot_state, self.carry_state, self.has_object,
                   v["fresh"], self.ground], outputs=[out["critic"]])  # fmt: skip
         wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])

@@ -23,9 +23,7 @@ def _parser() -> argparse.ArgumentParser:
         s = sub.add_parser(stage, help=f"train the {stage} stage")
         s.add_argument("--mode", choices=["follower", "leader"], default="leader")
         s.add_argument("--object", default="box", help="box, rod, stretcher, desk or mixed")
-        s.add_argument(
-            "--terrain", choices=TERRAINS, default="flat", help="tiles/pyramid/rough/waves: stage 1, curriculum"
-        )
+        s.add_argument("--terrain", choices=TERRAINS, default="flat", help="tiled: terrain curriculum (any stage)")
         s.add_argument("--num-envs", type=int, default=4096, help="worlds per rank (per GPU under torchrun)")
         s.add_argument("--device", default="cuda")
         s.add_argument("--max-iterations", type=int, default=1500,

@@ -20,7 +20,7 @@ class TrainArgs:
     object: str = "box"
     """Carried object or "mixed"."""
     terrain: str = "flat"
-    """One of the scene's TERRAINS (the tiled ones for stage 1)."""
+    """One of the scene's TERRAINS (the tiled ones train on the terrain curriculum, every stage)."""
     num_envs: int = 4096
     """Worlds on this device."""
     device: str = "cuda"

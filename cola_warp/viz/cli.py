@@ -32,7 +32,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("follower", "leader"), default=None,
                    help="goal hidden or given (default leader, or the checkpoint's)")  # fmt: skip
     p.add_argument("--terrain", choices=TERRAINS, default="flat",
-                   help="flat, slope (carry eval), or tiled for stage 1: tiles, pyramid, rough, waves")  # fmt: skip
+                   help="flat, slope (carry eval), or tiled: tiles, pyramid, rough, waves")  # fmt: skip
     p.add_argument("--num-worlds", type=int, default=2, help="worlds simulated and logged")
     p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds to roll out")
     p.add_argument("--device", default="cpu", help='warp device: "cpu", "cuda" or "cuda:N"')
