@@ -105,3 +105,36 @@ def test_sweep_cli_writes_plots(tmp_path, capsys):
         png = tmp_path / name
         assert png.is_file() and png.stat().st_size > 10_000
     assert "pelvis" in capsys.readouterr().out
+
+
+def test_learning_curves(tmp_path):
+    """progress.jsonl rows (some metrics missing early, as the first iterations log NaN) become one PNG; the
+    smoothing is a trailing mean of the finite values; unreadable logs are one-line errors."""
+    import json
+
+    from cola_warp.eval import curves
+
+    rng = np.random.default_rng(0)
+    run = tmp_path / "wbc"
+    run.mkdir()
+    rows = [{"it": i, "reward": float(i) + rng.normal(), "episode_length": 10.0 * i, "terrain_level": 0.01 * i,
+             "metric_lin_vel_err": float("nan") if i < 3 else 1.0 / i} for i in range(1, 60)]  # fmt: skip
+    (run / "progress.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    got = curves.read_progress(run)
+    np.testing.assert_array_equal(got["it"], np.arange(1, 60))
+    x = got["metric_lin_vel_err"]
+    smooth = curves.trailing_mean(x, 5)
+    for i in range(len(x)):
+        window = x[max(0, i - 4) : i + 1]
+        finite = window[np.isfinite(window)]
+        assert (np.isnan(smooth[i]) and finite.size == 0) or smooth[i] == pytest.approx(finite.mean())
+    out = tmp_path / "curves.png"
+    assert main(["curves", "--run", f"wbc={run}", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    assert curves.plot_curves({"wbc": got}, str(tmp_path / "b.png")) == [
+        "reward", "episode_length", "metric_lin_vel_err", "terrain_level"]  # fmt: skip
+    (tmp_path / "empty.jsonl").write_text("")
+    (tmp_path / "text.jsonl").write_text("not json\n")
+    for bad in ("empty.jsonl", "text.jsonl", "missing"):
+        with pytest.raises(ValueError):
+            curves.read_progress(tmp_path / bad)

@@ -314,6 +314,9 @@ def _bad_cases():
         ("viz", ["--num-worlds", "0"]),
         ("eval", ["wbc", "--checkpoint", "{text}"]),
         ("eval", ["wbc", "--checkpoint", "{wbc}", "--num-envs", "0"]),
+        ("eval", ["curves", "--run", "wbc={text}"]),
+        ("eval", ["curves", "--run", "{wbc}"]),
+        ("eval", ["curves", "--run", "wbc={missing}", "--smooth", "0"]),
     ]
     for bad in BAD_FILES:
         cases += [("train", ["export", f"{{{bad}}}"]), ("train", ["wbc", "--resume", f"{{{bad}}}"]),

@@ -1,8 +1,9 @@
-"""`python -m cola_warp.eval {wbc,carry,sweep}`: deterministic evaluation of trained policies.
+"""`python -m cola_warp.eval {wbc,carry,sweep,curves}`: deterministic evaluation of trained policies.
 
 - wbc: stage-1 tracking errors and survival, beside a robot that stands still;
 - carry: the paper's table (Lin. Vel., Ang. Vel., Height Err., Avg E.F., falls, drops) over a fixed scenario set;
-- sweep: the compliance sweeps (palm force ramp, upward palm forces) as PNG plots.
+- sweep: the compliance sweeps (palm force ramp, upward palm forces) as PNG plots;
+- curves: learning curves of training runs from their progress.jsonl, as one PNG.
 Policies are `NAME=PATH` (an rsl-rl checkpoint or its ONNX export; the layout recorded in it picks the env).
 """
 
@@ -11,11 +12,12 @@ import sys
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
 from cola_warp.cli import OneLineParser
-from cola_warp.eval import carry, sweeps
+from cola_warp.eval import carry, curves, sweeps
 from cola_warp.eval.wbc import evaluate_tracking, reference, wbc_env
 from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
 
@@ -39,6 +41,11 @@ def _parser() -> OneLineParser:
     s.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
     s.add_argument("--out", default="sweeps", help="folder for force_ramp.png and vertical.png")
     s.add_argument("--max-force", type=float, default=40.0, help="force at the end of the 10 s ramp, N")
+    lc = sub.add_parser("curves", help="learning curves of training runs (progress.jsonl) as one PNG")
+    lc.add_argument("--run", action="append", required=True, metavar="NAME=PATH",
+                    help="a run folder or its progress.jsonl; repeat for every run")  # fmt: skip
+    lc.add_argument("--out", default="curves.png", help="the PNG to write")
+    lc.add_argument("--smooth", type=int, default=20, help="trailing mean over this many iterations")
     for sp in (w, c, s):
         sp.add_argument("--num-envs", type=int, default=1024 if sp is not s else 16)
         sp.add_argument("--device", default="cpu")
@@ -76,9 +83,13 @@ def _loader(path: str, stage: str):
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
-    if args.num_envs < 1:
+    if getattr(args, "num_envs", 1) < 1:
         return _fail("--num-envs must be at least 1")
+    if getattr(args, "smooth", 1) < 1:
+        return _fail("--smooth must be at least 1")
     try:
+        if args.command == "curves":
+            return _curves(args)
         if args.command == "wbc":
             return _wbc(args)
         if args.command == "carry":
@@ -143,6 +154,22 @@ def _sweep(args) -> int:
         print(f"{name}: {onset}; pelvis {heights}")
     print(f"plots: {out / 'force_ramp.png'}, {out / 'vertical.png'}")
     _write(args.json, summary)
+    return 0
+
+
+def _curves(args) -> int:
+    runs = {}
+    for spec in args.run:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"--run {spec!r} is not NAME=PATH")
+        runs[name] = curves.read_progress(path)
+    plotted = curves.plot_curves(runs, args.out, args.smooth)
+    for name, run in runs.items():
+        last = {k: run[k][np.isfinite(run[k])][-1] for k in plotted if k in run and np.isfinite(run[k]).any()}
+        cells = ", ".join(f"{k} {v:.4g}" for k, v in last.items())
+        print(f"{name}: {int(np.nanmax(run['it']))} iterations; last: {cells}")
+    print(f"plot: {args.out}")
     return 0
 
 

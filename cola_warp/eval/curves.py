@@ -1,0 +1,85 @@
+"""Learning curves from runs' `progress.jsonl`: reward, episode length, the paper's four metrics and (on tiles) the
+terrain level against iterations, one panel each, one line per run."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from cola_warp.eval.sweeps import _pyplot
+
+PANELS = (
+    ("reward", "mean episode reward"),
+    ("episode_length", "mean episode length (steps)"),
+    ("metric_lin_vel_err", "lin vel err (m/s)"),
+    ("metric_ang_vel_err", "yaw rate err (rad/s)"),
+    ("metric_height_err", "height err (m)"),
+    ("metric_interaction_force", "interaction force (N)"),
+    ("terrain_level", "mean terrain level"),
+)
+"""progress.jsonl keys plotted, with their axis labels (a key no run logged is left out)."""
+
+
+def read_progress(path: str | Path) -> dict[str, np.ndarray]:
+    """A run's progress rows as columns (a run folder or the file itself); NaN where a row lacks a key."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "progress.jsonl"
+    if not path.is_file():
+        raise ValueError(f"{path} not found (a run folder holds progress.jsonl)")
+    rows = []
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            raise ValueError(f"{path}:{number} is not a JSON row") from None
+    if not rows:
+        raise ValueError(f"{path} has no rows")
+    if any("it" not in r for r in rows):
+        raise ValueError(f"{path} has rows without an iteration ('it'): not a cola_warp progress log")
+    keys = dict.fromkeys(k for r in rows for k in r)
+    return {k: np.array([_number(r.get(k)) for r in rows], dtype=float) for k in keys}
+
+
+def _number(value) -> float:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else math.nan
+
+
+def plot_curves(runs: dict[str, dict[str, np.ndarray]], path: str, smooth: int = 20) -> list[str]:
+    """One PNG of every panel some run logged; each line is the trailing mean over `smooth` iterations. Returns
+    the keys plotted."""
+    keys = [(k, label) for k, label in PANELS if any(np.isfinite(r.get(k, [math.nan])).any() for r in runs.values())]
+    if not keys:
+        raise ValueError("none of the runs logged a reward, episode length or metric")
+    plt = _pyplot()
+    cols = min(len(keys), 3)
+    rows = math.ceil(len(keys) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 3.2 * rows), squeeze=False)
+    for ax, (key, label) in zip(axes.flat, keys, strict=False):
+        for name, run in runs.items():
+            if key in run:
+                ax.plot(run["it"], trailing_mean(run[key], smooth), label=name)
+        ax.set(xlabel="iteration", title=label)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(keys) :]:
+        ax.axis("off")
+    axes.flat[0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [k for k, _ in keys]
+
+
+def trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
+    """Mean of the last `window` finite values up to each index (NaN before the first finite one)."""
+    finite = np.isfinite(x)
+    sums = np.cumsum(np.where(finite, x, 0.0))
+    counts = np.cumsum(finite)
+    lag = np.concatenate([np.zeros(window), sums[:-window]]) if len(x) > window else np.zeros(len(x))
+    lag_counts = np.concatenate([np.zeros(window), counts[:-window]]) if len(x) > window else np.zeros(len(x))
+    n = counts - lag_counts
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, (sums - lag) / np.maximum(n, 1), math.nan)
