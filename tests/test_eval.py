@@ -100,11 +100,19 @@ def test_force_ramp_detects_a_scripted_policy_starting_at_a_known_force():
 
 
 def test_sweep_cli_writes_plots(tmp_path, capsys):
-    assert main(["sweep", "--policy", f"wbc={WBC}", "--num-envs", "1", "--out", str(tmp_path)]) == 0
+    from test_viz import entity_rows
+
+    rrd = tmp_path / "sweeps.rrd"
+    args = ["sweep", "--policy", f"wbc={WBC}", "--num-envs", "1", "--out", str(tmp_path), "--rrd", str(rrd)]
+    assert main(args) == 0
     for name in ("force_ramp.png", "vertical.png"):
         png = tmp_path / name
         assert png.is_file() and png.stat().st_size > 10_000
     assert "pelvis" in capsys.readouterr().out
+    rows = entity_rows(rrd)  # one row per policy step of each sweep (10 s ramp, 5 s per upward force)
+    assert rows["/force_ramp/wbc/force"] == rows["/force_ramp/wbc/forward_speed"] == 500
+    for force in ("0", "10", "20"):
+        assert rows[f"/vertical/wbc/up_{force}N/pelvis_height"] > 100
 
 
 def test_learning_curves(tmp_path):

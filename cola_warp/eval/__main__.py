@@ -41,6 +41,7 @@ def _parser() -> OneLineParser:
     s.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
     s.add_argument("--out", default="sweeps", help="folder for force_ramp.png and vertical.png")
     s.add_argument("--max-force", type=float, default=40.0, help="force at the end of the 10 s ramp, N")
+    s.add_argument("--rrd", default=None, help="also write both sweeps as Rerun time series to this .rrd")
     lc = sub.add_parser("curves", help="learning curves of training runs (progress.jsonl) as one PNG")
     lc.add_argument("--run", action="append", required=True, metavar="NAME=PATH",
                     help="a run folder or its progress.jsonl; repeat for every run")  # fmt: skip
@@ -148,11 +149,13 @@ def _sweep(args) -> int:
         summary[name] = {"onset_force": sweeps.onset_force(ramps[name]), "height_under_force": heights}
     sweeps.plot_force_ramp(ramps, str(out / "force_ramp.png"))
     sweeps.plot_vertical(verticals, str(out / "vertical.png"))
+    if args.rrd:
+        sweeps.save_rrd(ramps, verticals, args.rrd)
     for name, s in summary.items():
         onset = "does not follow" if s["onset_force"] is None else f"follows from {s['onset_force']:.1f} N"
         heights = ", ".join(f"{f:g} N up: {h:.3f} m" for f, h in s["height_under_force"].items())
         print(f"{name}: {onset}; pelvis {heights}")
-    print(f"plots: {out / 'force_ramp.png'}, {out / 'vertical.png'}")
+    print(f"plots: {out / 'force_ramp.png'}, {out / 'vertical.png'}" + (f"; Rerun: {args.rrd}" if args.rrd else ""))
     _write(args.json, summary)
     return 0
 

@@ -124,3 +124,24 @@ def plot_vertical(traces: dict[str, dict[float, Trace]], path: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def save_rrd(ramps: dict[str, Trace], verticals: dict[str, dict[float, Trace]], path: str) -> None:
+    """Both sweeps as Rerun time series on the `sweep_time` timeline: `force_ramp/<policy>/{force,forward_speed}`
+    and `vertical/<policy>/up_<force>N/pelvis_height` (the policy's name escaped)."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("cola_warp_sweeps", make_default=False)
+    rec.save(path)
+    series = []
+    for label, tr in ramps.items():
+        name = rr.escape_entity_path_part(label)
+        series += [(f"force_ramp/{name}/force", tr.time, tr.force), (f"force_ramp/{name}/forward_speed", tr.time,
+                   tr.forward_speed)]  # fmt: skip
+    for label, runs in verticals.items():
+        name = rr.escape_entity_path_part(label)
+        series += [(f"vertical/{name}/up_{force:g}N/pelvis_height", tr.time, tr.height) for force, tr in runs.items()]
+    for entity, time, values in series:
+        rec.send_columns(entity, indexes=[rr.TimeColumn("sweep_time", duration=np.asarray(time, dtype=np.float64))],
+                         columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))  # fmt: skip
+    rec.flush()
