@@ -127,15 +127,23 @@ def test_learning_curves(tmp_path):
     run.mkdir()
     rows = [{"it": i, "reward": float(i) + rng.normal(), "episode_length": 10.0 * i, "terrain_level": 0.01 * i,
              "metric_lin_vel_err": float("nan") if i < 3 else 1.0 / i} for i in range(1, 60)]  # fmt: skip
+    rows[5] |= {"episode_length": float("nan"), "metric_lin_vel_err": 0.0}  # no episode ended: zeros are not data
     (run / "progress.jsonl").write_text("\n".join(json.dumps(r) for r in rows) + "\n")
     got = curves.read_progress(run)
     np.testing.assert_array_equal(got["it"], np.arange(1, 60))
+    assert np.isnan(got["metric_lin_vel_err"][5]) and np.isnan(got["terrain_level"][5]) and got["reward"][5] > 0
     x = got["metric_lin_vel_err"]
     smooth = curves.trailing_mean(x, 5)
     for i in range(len(x)):
         window = x[max(0, i - 4) : i + 1]
         finite = window[np.isfinite(window)]
         assert (np.isnan(smooth[i]) and finite.size == 0) or smooth[i] == pytest.approx(finite.mean())
+    yaw = np.array([0.5, 0.5, 0.1, 0.5, 0.1, 0.1, 0.1])
+    timed = {"it": np.arange(1, 8.0), "time": 100.0 + 2 * np.arange(7.0), "metric_lin_vel_err": np.full(7, 0.1),
+             "metric_ang_vel_err": yaw, "metric_height_err": np.zeros(7)}  # fmt: skip
+    assert curves.first_meeting(timed, curves.STAGE1_GOALS, smooth=1) == (3, 4.0)
+    assert curves.first_meeting(timed, curves.STAGE1_GOALS, smooth=2) == (6, 10.0)  # means (0.5+0.1)/2 fail
+    assert curves.first_meeting(got, curves.STAGE1_GOALS) is None  # no yaw or height metric logged
     out = tmp_path / "curves.png"
     assert main(["curves", "--run", f"wbc={run}", "--out", str(out)]) == 0
     assert out.stat().st_size > 10_000

@@ -22,7 +22,8 @@ PANELS = (
 
 
 def read_progress(path: str | Path) -> dict[str, np.ndarray]:
-    """A run's progress rows as columns (a run folder or the file itself); NaN where a row lacks a key."""
+    """A run's progress rows as columns (a run folder or the file itself); NaN where a row lacks a key, and for the
+    episode statistics of iterations in which no episode ended."""
     path = Path(path)
     if path.is_dir():
         path = path / "progress.jsonl"
@@ -41,7 +42,13 @@ def read_progress(path: str | Path) -> dict[str, np.ndarray]:
     if any("it" not in r for r in rows):
         raise ValueError(f"{path} has rows without an iteration ('it'): not a cola_warp progress log")
     keys = dict.fromkeys(k for r in rows for k in r)
-    return {k: np.array([_number(r.get(k)) for r in rows], dtype=float) for k in keys}
+    out = {k: np.array([_number(r.get(k)) for r in rows], dtype=float) for k in keys}
+    if "episode_length" in out:  # an iteration in which no episode ended logs zeros for the episode metrics
+        none_ended = ~np.isfinite(out["episode_length"])
+        for k in out:
+            if k.startswith(("metric_", "rew_", "term_")) or k == "terrain_level":
+                out[k][none_ended] = math.nan
+    return out
 
 
 def _number(value) -> float:
@@ -66,11 +73,30 @@ def plot_curves(runs: dict[str, dict[str, np.ndarray]], path: str, smooth: int =
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(keys) :]:
         ax.axis("off")
-    axes.flat[0].legend()
     fig.tight_layout()
+    fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="lower right", fontsize="small")  # in a free panel
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return [k for k, _ in keys]
+
+
+STAGE1_GOALS = {"metric_lin_vel_err": 0.15, "metric_ang_vel_err": 0.20, "metric_height_err": 0.05}
+"""Stage 1's tracking goals (issue #14): linear velocity, yaw rate and height errors at or below these."""
+
+
+def first_meeting(run: dict[str, np.ndarray], goals: dict[str, float], smooth: int = 20) -> tuple[int, float] | None:
+    """(iteration, seconds since the run's first row) at which the trailing means of every goal's metric first sit
+    at or below it; None if they never do (or the run did not log them)."""
+    if any(k not in run for k in goals) or "time" not in run:
+        return None
+    met = np.ones(len(run["it"]), dtype=bool)
+    for key, bound in goals.items():
+        met &= trailing_mean(run[key], smooth) <= bound  # NaN compares False
+    hits = np.flatnonzero(met)
+    if hits.size == 0:
+        return None
+    i = int(hits[0])
+    return int(run["it"][i]), float(run["time"][i] - np.nanmin(run["time"]))
 
 
 def trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
