@@ -481,13 +481,13 @@ def test_privileged_frame_tail_and_critic():
     robot, r = struct(K_state.RobotState, ROBOT, n)
     fresh = np.array([0, 1, 0, 0], np.int32)
     ipos = rand(n, nb, 3)
-    end = (0.24, 0.0, 0.87)
+    end = (0.24, 0.0, 0.09)  # about the keyframe's root
     frame = wp.zeros((n, K_obs.PRIV_FRAME), dtype=float, device=DEV)
     wp.launch(K_obs.privileged_frame, n, inputs=[arr(qpos), carry, arr(fresh, wp.int32), wp.vec3(*end),
               arr(ipos, wp.vec3), 3, arr(np.zeros(n))], outputs=[frame], device=DEV)  # fmt: skip
     head = Rotation.from_euler("z", yaw_of(q)[:, None])
     com = c["com"].copy()
-    com[1] = qpos[1, :3] + np.array(end) + ipos[1, 3] - [0, 0, qpos[1, 2]]  # the reset pose about the root
+    com[1] = qpos[1, :3] + np.array(end) + ipos[1, 3]  # the reset pose about the root
     f = frame.numpy()
     np.testing.assert_allclose(f[:, :3], head.inv().apply(com - qpos[:, :3]), rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(f[[0, 2, 3], 7:10], head[[0, 2, 3]].inv().apply(c["com_vel"][[0, 2, 3]]), atol=1e-5)
@@ -543,7 +543,7 @@ def test_randomize_object():
                                             "height_ref": (), "yaw_ref": (), "effort": ()}, n)  # fmt: skip
     force_sum = arr(rand(n, 3), wp.vec3)
     base_gains = np.arange(1, 10, dtype=np.float32)
-    end = (0.24, 0.0, 0.87)
+    end = (0.24, 0.0, 0.09)  # about the keyframe's root
     wp.launch(K_reset.randomize_object, n, inputs=[
         arr(mask, wp.int32), rng, arr(boxes), arr(props), arr(ranges), arr(of_world, int), 2, 3, 1, 7, wp.vec3(*end),
         arr(base_gains), wp.vec2(0.8, 1.2), out["qpos"], out["body_mass"], out["body_inertia"], out["body_ipos"],

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
+from scipy.spatial.transform import Rotation
 
 from cola_warp.assets.scene import SceneConfig, build_scene
 from cola_warp.assets.terrain import TILE_TYPES
@@ -127,7 +128,8 @@ def test_carry_set_spawns_on_its_tile(terrain):
     nothing of the robot or the object is inside the ground, and the human's height reference moved with its
     hands (its target is then above the ground under it, `test_support_wrench`)."""
     levels, n = 3, 6
-    cfg = stage_config("teacher", object="box", terrain=terrain, num_envs=n, resets=ResetConfig(joint_noise=0.0))
+    cfg = stage_config("teacher", object="box", terrain=terrain, num_envs=n,
+                       resets=ResetConfig(joint_noise=0.0, randomize_object=False))  # fmt: skip
     cfg = dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, terrain_levels=levels))
     env = ColaEnv(cfg)
     env.t_level.copy_(torch.arange(n, dtype=torch.int32) % levels)
@@ -147,4 +149,8 @@ def test_carry_set_spawns_on_its_tile(terrain):
         assert not floor or min(floor) > -0.002, (terrain, w, min(floor))
         assert env.t_support_height_ref[w].item() == pytest.approx(d.qpos[s + 2], abs=1e-5)
         assert d.qpos[2] - grid.height_at(*centre) == pytest.approx(env.scene.model.key_qpos[0, 2], abs=1e-4)
+        # the just-reset privileged frame: the object's centre of mass about the pelvis, as MuJoCo places it
+        heading = Rotation.from_euler("z", Rotation.from_quat(d.qpos[[4, 5, 6, 3]]).as_euler("ZYX")[0])
+        com = heading.inv().apply(d.xipos[env.obj_body] - d.qpos[:3])
+        np.testing.assert_allclose(env.t_priv_frame[w, :3].numpy(), com, atol=2e-3)
     assert m.body_rootid[pelvis] == pelvis

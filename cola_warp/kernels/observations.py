@@ -142,7 +142,8 @@ def privileged_frame(
 ):
     """Object state in the robot's heading frame, relative to the pelvis. Just-reset worlds use the
     reset pose (object level at the palms, at rest, the set turned by set_yaw about the root): their body poses are
-    recomputed by the next step."""
+    recomputed by the next step. reset_end = the object's origin at the keyframe relative to the keyframe's root
+    (the reset set is drawn, turned and moved onto its tile as a whole)."""
     w = wp.tid()
     heading = heading_of(qpos, w)
     root = wp.vec3(qpos[w, 0], qpos[w, 1], qpos[w, 2])
@@ -152,7 +153,7 @@ def privileged_frame(
     om = wp.quat_rotate_inv(heading, carry.ang_vel[w])
     if fresh[w] != 0:
         turn = yaw_quat(set_yaw[w])
-        com = root + wp.quat_rotate(turn, reset_end + body_ipos[w, obj_body] - wp.vec3(0.0, 0.0, root[2]))
+        com = root + wp.quat_rotate(turn, reset_end + body_ipos[w, obj_body])
         rot = turn
         v = wp.vec3(0.0)
         om = wp.vec3(0.0)

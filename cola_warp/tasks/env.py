@@ -117,6 +117,7 @@ class ColaEnv:
         self.grasp_quat_default = np.array([np.r_[d.xquat[_body(m, b)][1:], d.xquat[_body(m, b)][0]]
                                             for b in PALM_BODIES])  # fmt: skip
         self.nominal_height = float(d.qpos[2])
+        self.reset_end = wp.vec3(*(self.scene.robot_end - d.qpos[:3]))  # the object's origin about the root
         self.height_offset = float(-self.grasp_default[:, 2].mean())  # pelvis height minus grasp height
         if self.has_object:
             self.obj_body, self.support_body = _body(m, "object"), _body(m, "support")
@@ -445,7 +446,7 @@ class ColaEnv:
                   self.command_view, self.ground, L * K_obs.POLICY_FRAME], outputs=[out["policy"]])  # fmt: skip
         if self.has_object:
             wp.launch(K_obs.privileged_frame, n, inputs=[d.qpos, self.carry_state, v["fresh"],
-                      wp.vec3(*self.scene.robot_end), self.world.model.body_ipos, self.obj_body, v["set_yaw"]],
+                      self.reset_end, self.world.model.body_ipos, self.obj_body, v["set_yaw"]],
                       outputs=[v["priv_frame"]])  # fmt: skip
             wp.launch(K_hist.push_and_read, (n, K_obs.PRIV_FRAME), inputs=[v["priv_frame"], mask, self.head],
                       outputs=[v["priv_ring"], out["privileged"]])  # fmt: skip
