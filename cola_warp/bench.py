@@ -95,8 +95,7 @@ def _env(scene: SceneConfig, num_worlds: int, device: str, randomized: bool = Tr
     """The bench's env (one per scene, shared by the env measurements), as trained (domain randomization on) or
     with nominal physics, stepped twice so that both alternating step graphs are captured before timing."""
     common = dict(num_envs=num_worlds, device=device, **(buffers or {}))
-    cfg = replace(carry_config(scene.object, **common), scene=scene) if scene.object else wbc_config(**common)
-    cfg = replace(cfg, scene=scene)
+    cfg = replace(carry_config(scene.object, **common) if scene.object else wbc_config(**common), scene=scene)
     if not randomized:
         cfg = replace(cfg, randomization=RandomizationConfig.off())
     env = ColaEnv(cfg)
@@ -184,8 +183,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for name in ("nconmax", "njmax"):
         if getattr(args, name) is not None and getattr(args, name) < 1:
             p.error(f"--{name} must be at least 1, got {getattr(args, name)}")
-    buffers = {k: v for k, v in (("nconmax", args.nconmax), ("njmax", args.njmax)) if v is not None}
-    args.buffers = buffers
+    args.buffers = {k: v for k, v in (("nconmax", args.nconmax), ("njmax", args.njmax)) if v is not None}
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     if args.fuzz:
         return _fuzz_main(args)

@@ -60,13 +60,18 @@ def _fail(message: str) -> int:
     return 2
 
 
+def _name_and_path(spec: str, option: str) -> tuple[str, str]:
+    name, sep, path = spec.partition("=")
+    if not sep or not name or not path:
+        raise ValueError(f"{option} {spec!r} is not NAME=PATH")
+    return name, path
+
+
 def _named(specs: list[str]) -> dict[str, tuple[str, dict]]:
     """NAME=PATH specs -> {name: (path, the layout recorded in it)}, each file read once."""
     out = {}
     for spec in specs:
-        name, sep, path = spec.partition("=")
-        if not sep or not name or not path:
-            raise ValueError(f"--policy {spec!r} is not NAME=PATH")
+        name, path = _name_and_path(spec, "--policy")
         layout = checkpoint_layout(path)
         if layout is None:
             raise ValueError(f"{path} is not a readable cola_warp checkpoint or export (no layout recorded)")
@@ -161,12 +166,7 @@ def _sweep(args) -> int:
 
 
 def _curves(args) -> int:
-    runs = {}
-    for spec in args.run:
-        name, sep, path = spec.partition("=")
-        if not sep or not name or not path:
-            raise ValueError(f"--run {spec!r} is not NAME=PATH")
-        runs[name] = curves.read_progress(path)
+    runs = {name: curves.read_progress(path) for name, path in (_name_and_path(s, "--run") for s in args.run)}
     plotted = curves.plot_curves(runs, args.out, args.smooth)
     for name, run in runs.items():
         last = {k: run[k][np.isfinite(run[k])][-1] for k in plotted if k in run and np.isfinite(run[k]).any()}

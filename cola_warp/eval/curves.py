@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cola_warp.eval.sweeps import _pyplot
+from cola_warp.eval.sweeps import pyplot
 
 PANELS = (
     ("reward", "mean episode reward"),
@@ -61,7 +61,7 @@ def plot_curves(runs: dict[str, dict[str, np.ndarray]], path: str, smooth: int =
     keys = [(k, label) for k, label in PANELS if any(np.isfinite(r.get(k, [math.nan])).any() for r in runs.values())]
     if not keys:
         raise ValueError("none of the runs logged a reward, episode length or metric")
-    plt = _pyplot()
+    plt = pyplot()
     cols = min(len(keys), 3)
     rows = math.ceil(len(keys) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 3.2 * rows), squeeze=False)
@@ -104,8 +104,9 @@ def trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
     finite = np.isfinite(x)
     sums = np.cumsum(np.where(finite, x, 0.0))
     counts = np.cumsum(finite)
-    lag = np.concatenate([np.zeros(window), sums[:-window]]) if len(x) > window else np.zeros(len(x))
-    lag_counts = np.concatenate([np.zeros(window), counts[:-window]]) if len(x) > window else np.zeros(len(x))
-    n = counts - lag_counts
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, (sums - lag) / np.maximum(n, 1), math.nan)
+
+    def lagged(a: np.ndarray) -> np.ndarray:  # a[i - window], 0 before the start
+        return np.concatenate([np.zeros(window), a])[: len(a)]
+
+    n = counts - lagged(counts)
+    return np.where(n > 0, (sums - lagged(sums)) / np.maximum(n, 1), math.nan)

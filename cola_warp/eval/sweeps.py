@@ -84,7 +84,7 @@ def vertical(env: ColaEnv, policy: Policy, forces=(0.0, 10.0, 20.0), seconds: fl
     return {f: run(env, policy, seconds, lambda t, f=f: (0.0, 0.0, f)) for f in forces}
 
 
-def _pyplot():
+def pyplot():
     """matplotlib's pyplot on the file-only Agg backend (imported only when a plot is drawn)."""
     import matplotlib
 
@@ -96,7 +96,7 @@ def _pyplot():
 
 def plot_force_ramp(traces: dict[str, Trace], path: str) -> None:
     """Forward speed against palm force, one line per policy, with each policy's onset marked."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, tr in traces.items():
         (line,) = ax.plot(tr.force, tr.forward_speed, label=name)
@@ -113,7 +113,7 @@ def plot_force_ramp(traces: dict[str, Trace], path: str) -> None:
 
 def plot_vertical(traces: dict[str, dict[float, Trace]], path: str) -> None:
     """Pelvis height over time under each upward palm force, one panel per policy."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(traces), figsize=(4 * len(traces), 3.5), squeeze=False, sharey=True)
     for ax, (name, runs) in zip(axes[0], traces.items(), strict=True):
         for force, tr in runs.items():

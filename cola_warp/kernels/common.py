@@ -37,6 +37,12 @@ def yaw_quat(yaw: float) -> wp.quat:
     return wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), yaw)
 
 
+@wp.func
+def heading_of(qpos: wp.array2d[float], w: int) -> wp.quat:
+    """The robot's heading (its root's yaw about world z) as a rotation."""
+    return yaw_quat(yaw_of(qpos_quat(qpos, w, 3)))
+
+
 @wp.struct
 class Ground:
     """The ground under the robots: flat, a ramp along +x, or a tiled heightfield."""

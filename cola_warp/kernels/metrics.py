@@ -9,7 +9,7 @@ WBC (no human): the same slots hold the command-tracking errors |v_heading_xy - 
 
 import warp as wp
 
-from cola_warp.kernels.common import qpos_quat, yaw_of, yaw_quat
+from cola_warp.kernels.common import heading_of
 from cola_warp.kernels.state import CarryState, RobotState
 
 wp.set_module_options({"enable_backward": False})
@@ -30,7 +30,7 @@ def accumulate_metrics(
     v = robot.lin_vel[w]
     yaw_rate = robot.ang_vel[w][2]
     if has_object == 0:
-        v_head = wp.quat_rotate_inv(yaw_quat(yaw_of(qpos_quat(qpos, w, 3))), wp.vec3(v[0], v[1], 0.0))
+        v_head = wp.quat_rotate_inv(heading_of(qpos, w), wp.vec3(v[0], v[1], 0.0))
         sums[w, 0] = sums[w, 0] + wp.length(wp.vec2(v_head[0] - goal[w, 0], v_head[1] - goal[w, 1]))
         sums[w, 1] = sums[w, 1] + wp.abs(yaw_rate - goal[w, 2])
         sums[w, 2] = sums[w, 2] + wp.abs(robot.height[w] - goal[w, 3])

@@ -3,7 +3,7 @@ history rings, and the per-step tails (command, object facts, critic extras) wri
 
 import warp as wp
 
-from cola_warp.kernels.common import Ground, ground_height, qpos_quat, yaw_of, yaw_quat
+from cola_warp.kernels.common import Ground, ground_height, heading_of, qpos_quat, yaw_quat
 from cola_warp.kernels.state import CarryState, RobotState
 
 wp.set_module_options({"enable_backward": False})
@@ -14,11 +14,6 @@ PRIV_FRAME = 13  # object CoM position 3, quaternion 4, linear velocity 3, angul
 PRIV_TAIL = 6  # object mass, length, applied vx, vy (heading frame), wz, height
 CRITIC_DIM = 10  # base lin vel (local) 3, base height 1, interaction force (heading frame) 2, foot contact 2, air 2
 FORCE_SCALE = 0.01
-
-
-@wp.func
-def heading_of(qpos: wp.array2d[float], w: int) -> wp.quat:
-    return yaw_quat(yaw_of(qpos_quat(qpos, w, 3)))
 
 
 @wp.kernel
@@ -209,7 +204,7 @@ def critic_extras(
     out[w, 3] = wp.where(new, qpos[w, 2] - ground_height(ground, qpos[w, 0], qpos[w, 1]), robot.height[w])
     force = wp.vec3(0.0)
     if has_object != 0 and not new:
-        force = wp.quat_rotate_inv(yaw_quat(yaw_of(q)), carry.force[w]) * FORCE_SCALE
+        force = wp.quat_rotate_inv(heading_of(qpos, w), carry.force[w]) * FORCE_SCALE
     out[w, 4] = force[0]
     out[w, 5] = force[1]
     for f in range(2):

@@ -6,7 +6,7 @@ for the kernel); each term value is multiplied by its weight and the policy dt.
 
 import warp as wp
 
-from cola_warp.kernels.common import phi, qpos_quat, yaw_of, yaw_quat
+from cola_warp.kernels.common import heading_of, phi
 from cola_warp.kernels.state import SWING_HEIGHT, SWING_TOLERANCE, CarryState, RobotState
 from cola_warp.tasks.config import RewardWeights
 
@@ -79,7 +79,7 @@ def compute_rewards(
     w = wp.tid()
     val = TermVector()
     v = robot.lin_vel[w]
-    v_head = wp.quat_rotate_inv(yaw_quat(yaw_of(qpos_quat(qpos, w, 3))), v)
+    v_head = wp.quat_rotate_inv(heading_of(qpos, w), v)
     yaw_rate = robot.ang_vel[w][2]
 
     # command tracking (WBC)
