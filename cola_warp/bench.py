@@ -18,7 +18,7 @@ import torch
 import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
-from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.assets.scene import FOOT_COLLIDERS, SceneConfig, build_scene
 from cola_warp.cli import OneLineParser
 from cola_warp.tasks import ColaEnv, carry_config, wbc_config
 from cola_warp.tasks.config import RandomizationConfig
@@ -170,9 +170,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
                    help="instead: random and extreme actions in the WBC and the mixed-object teacher envs")  # fmt: skip
     p.add_argument("--fuzz-steps", type=int, default=None,
                    help="env steps per fuzzed env (default: 10^7 world-steps on CUDA, 200 steps on CPU)")  # fmt: skip
-    p.add_argument(
-        "--terrain", default="flat", help="ground of the G1-alone scene (flat, tiles, pyramid, rough, waves)"
-    )
+    p.add_argument("--terrain", default="flat", help="ground of every scene (flat, tiles, pyramid, rough, waves)")
+    p.add_argument("--foot-colliders", nargs="+", default=["box"], choices=FOOT_COLLIDERS,
+                   help="foot collision geometry; several: each scene once per collider")  # fmt: skip
     p.add_argument("--compare-randomization", action="store_true",
                    help="also time each scene with nominal physics on flat ground")  # fmt: skip
     p.add_argument("--nconmax", type=int, default=None, help="contacts per world (default: sized from the scene)")
@@ -191,15 +191,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     decimation = 4
     rows = []
     for n in args.num_worlds:
-        alone = SceneConfig(object=None, terrain=args.terrain)
-        scenes = [(name, alone if name == "none" else SceneConfig(object=name), True) for name in args.objects]
-        if args.compare_object_collision:
-            scenes += [(f"{name}/floor-only", SceneConfig(object=name, object_meets_robot=False), True)
-                       for name in args.objects if name != "none"]  # fmt: skip
-        if args.compare_randomization:
-            scenes += [(f"{name}/nominal", SceneConfig(object=None if name == "none" else name), False)
-                       for name in args.objects]  # fmt: skip
-        for name, scene, randomized in scenes:
+        for name, scene, randomized in _bench_scenes(args):
             phys, phys_iters = time_physics(scene, n, args.device, steps * decimation, args.buffers)
             row = {"scene": name, "worlds": n, "physics_steps_per_s": phys, "physics_solver_iterations": phys_iters}
             needs_env = not args.physics_only or args.breakdown
@@ -234,12 +226,30 @@ def main(argv: list[str] | None = None) -> list[dict]:
     return rows
 
 
+def _bench_scenes(args) -> list[tuple[str, SceneConfig, bool]]:
+    """(row name, scene, randomized) for every object and foot collider asked for, with the comparisons asked for."""
+    out = []
+    for feet in args.foot_colliders:
+        tag = f"/{feet}" if len(args.foot_colliders) > 1 else ""
+        for name in args.objects:
+            obj = None if name == "none" else name
+            out.append((name + tag, SceneConfig(object=obj, terrain=args.terrain, foot_collider=feet), True))
+            if args.compare_object_collision and obj is not None:
+                scene = SceneConfig(object=obj, terrain=args.terrain, foot_collider=feet, object_meets_robot=False)
+                out.append((f"{name}/floor-only{tag}", scene, True))
+            if args.compare_randomization:
+                out.append((f"{name}/nominal{tag}", SceneConfig(object=obj, foot_collider=feet), False))
+    return out
+
+
 def _fuzz_main(args) -> list[dict]:
     rows = []
     for n in args.num_worlds:
         steps = args.fuzz_steps or (max(10**7 // n, 1) if args.device.startswith("cuda") else 200)
         common = dict(num_envs=n, device=args.device, **args.buffers)
-        for stage, cfg in (("wbc", wbc_config(**common)), ("teacher/mixed", carry_config("mixed", **common))):
+        envs = (("wbc", wbc_config(args.terrain, **common)),
+                ("teacher/mixed", carry_config("mixed", args.terrain, **common)))  # fmt: skip
+        for stage, cfg in envs:
             row = {"env": stage, "worlds": n, **fuzz(ColaEnv(cfg), steps)}
             rows.append(row)
             if not args.json:

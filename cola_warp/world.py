@@ -54,7 +54,6 @@ PLANE_CONTACTS = {mujoco.mjtGeom.mjGEOM_SPHERE: 1, mujoco.mjtGeom.mjGEOM_CAPSULE
                   mujoco.mjtGeom.mjGEOM_ELLIPSOID: 1, mujoco.mjtGeom.mjGEOM_CYLINDER: 4, mujoco.mjtGeom.mjGEOM_BOX: 4,
                   mujoco.mjtGeom.mjGEOM_MESH: 4}  # fmt: skip
 """Most contacts MuJoCo's collider makes between a plane and a geom of each type."""
-GROUND_TYPES = (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)
 
 
 def constraint_rows_without_contacts(mjm: mujoco.MjModel) -> int:
@@ -70,18 +69,42 @@ def constraint_rows_without_contacts(mjm: mujoco.MjModel) -> int:
     return rows
 
 
+HFIELD_CONTACTS = 4
+"""Most contacts MJWarp's heightfield collider writes for one geom (the deepest prism and three spread from it)."""
+BOX_BOX_CONTACTS = 8
+"""Most contacts MuJoCo's box-box collider writes (a box on a box ramp)."""
+
+
+def _ground_contacts(mjm: mujoco.MjModel, g: int, grounds: np.ndarray) -> int:
+    """Most contacts geom g makes with all the grounds (static geoms: plane, heightfield, ramp) it meets at once."""
+    total = 0
+    for ground in grounds:
+        type1, type2 = mjm.geom_contype[[g, ground]]
+        if not (type1 & mjm.geom_conaffinity[ground] or type2 & mjm.geom_conaffinity[g]):
+            continue
+        kind, box = int(mjm.geom_type[ground]), mujoco.mjtGeom.mjGEOM_BOX
+        if kind == mujoco.mjtGeom.mjGEOM_HFIELD:
+            total += HFIELD_CONTACTS
+        elif kind == box and mjm.geom_type[g] == box:
+            total += BOX_BOX_CONTACTS
+        else:
+            total += PLANE_CONTACTS.get(int(mjm.geom_type[g]), 4)
+    return total
+
+
 def buffer_sizes(mjm: mujoco.MjModel) -> tuple[int, int]:
-    """(nconmax, njmax) for one world of a scene: room for every colliding geom lying on the ground at once (the
-    most contacts a plane makes with its type) plus four contacts per geom of a body tree other than the robot's
-    (an object pressed against the robot), and for the constraint rows of all those contacts (pyramidal cones:
-    2 (condim - 1) rows each; elliptic: condim) on top of `constraint_rows_without_contacts`."""
+    """(nconmax, njmax) for one world of a scene: room for every colliding geom lying on every ground it meets at
+    once (the most contacts a plane makes with its type; four on a heightfield, eight box on box) plus four contacts
+    per geom of a body tree other than the robot's (an object pressed against the robot), and for the constraint
+    rows of all those contacts (pyramidal cones: 2 (condim - 1) rows each; elliptic: condim) on top of
+    `constraint_rows_without_contacts`."""
     collides = (mjm.geom_contype != 0) | (mjm.geom_conaffinity != 0)
-    on_ground = [PLANE_CONTACTS.get(int(t), 4) for t, c in zip(mjm.geom_type, collides, strict=True)
-                 if c and int(t) not in GROUND_TYPES]  # fmt: skip
+    static = mjm.body_weldid[mjm.geom_bodyid] == 0
+    grounds, solids = np.flatnonzero(collides & static), np.flatnonzero(collides & ~static)
     root_of = mjm.body_rootid[mjm.geom_bodyid]
     robot_root = int(mjm.body_rootid[1]) if mjm.nbody > 1 else 0
     object_geoms = int((collides & (root_of != 0) & (root_of != robot_root)).sum())
-    nconmax = sum(on_ground) + 4 * object_geoms
+    nconmax = sum(_ground_contacts(mjm, int(g), grounds) for g in solids) + 4 * object_geoms
     condim = int(mjm.geom_condim.max()) if mjm.ngeom else 1
     per_contact = condim if mjm.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else max(2 * (condim - 1), 1)
     return nconmax, per_contact * nconmax + constraint_rows_without_contacts(mjm)

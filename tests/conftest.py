@@ -1,9 +1,11 @@
 """Shared fixtures: scenes and envs are built once per session (the first build compiles warp kernels)."""
 
+import mujoco
+import numpy as np
 import pytest
 import torch
 
-from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.assets.scene import FOOT_BODIES, SceneConfig, build_scene
 from cola_warp.tasks.config import CommandConfig, RandomizationConfig, ResetConfig, carry_config
 from cola_warp.tasks.env import ColaEnv
 
@@ -62,3 +64,19 @@ def flat_ground(device: str = "cpu"):
     g.slope_start, g.slope_tan, g.tiled = 0.0, 0.0, 0
     g.heights, g.origin, g.resolution = wp.zeros((2, 2), dtype=float, device=device), wp.vec2(0.0, 0.0), 1.0
     return g
+
+
+def lowest_point(m: mujoco.MjModel, d: mujoco.MjData, g: int) -> float:
+    """Lowest z of a box (its corners) or capsule (its end spheres)."""
+    rot, size = d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+        corners = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * size
+        return float((d.geom_xpos[g] + corners @ rot.T)[:, 2].min())
+    ends = d.geom_xpos[g] + np.outer([-1, 1], rot[:, 2] * size[1])
+    return float(ends[:, 2].min() - size[0])
+
+
+def foot_geoms(m: mujoco.MjModel) -> list[int]:
+    """The colliding geoms of the feet (sole boxes or capsules)."""
+    foot_bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in FOOT_BODIES]
+    return [g for g in range(m.ngeom) if m.geom_bodyid[g] in foot_bodies and m.geom_contype[g]]

@@ -3,8 +3,10 @@
 from pathlib import Path
 
 import mujoco
+import mujoco_warp as mjw
 import numpy as np
 import pytest
+from conftest import foot_geoms, lowest_point
 
 from cola_warp.assets.objects import OBJECTS, resolve_objects
 from cola_warp.assets.scene import (
@@ -95,7 +97,7 @@ def test_keyframes(g1):
     np.testing.assert_allclose(home.ctrl, home.qpos[7:36])
 
 
-def test_carry_keyframe_grasp_and_feet(g1):
+def test_carry_keyframe_grasp_andfoot_geoms(g1):
     """Palms where the release puts them (its palm point, in the pelvis frame), facing each other; feet on the floor."""
     d = mujoco.MjData(g1)
     mujoco.mj_resetDataKeyframe(g1, d, 0)
@@ -247,11 +249,82 @@ def test_slope_terrain():
     assert mujoco.mj_name2id(flat.model, mujoco.mjtObj.mjOBJ_GEOM, "slope") < 0
 
 
+def test_sole_box_bounds_the_foot_capsules():
+    """The "box" foot is the box around the reference's seven capsules: the same lowest point, the capsules inside
+    it, the same masses; "capsules" keeps them. Both meet the heightfield; no other robot geom does."""
+    boxes, capsules = (build_scene(SceneConfig(object=None, terrain="tiles", terrain_levels=2, foot_collider=c))
+                       for c in ("box", "capsules"))  # fmt: skip
+    np.testing.assert_array_equal(boxes.model.body_mass, capsules.model.body_mass)
+    for scene, count in ((boxes, 2), (capsules, 14)):
+        m = scene.model
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        mujoco.mj_kinematics(m, d)
+        feet = foot_geoms(m)
+        assert len(feet) == count
+        assert min(lowest_point(m, d, g) for g in feet) == pytest.approx(0.0, abs=0.002)
+        terrain = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "terrain")
+        robot = np.flatnonzero((m.body_rootid[m.geom_bodyid] == 1) & (m.geom_contype != 0))
+        meets = robot[(m.geom_conaffinity[robot] & m.geom_contype[terrain]) != 0]
+        assert sorted(meets) == sorted(feet)
+    m, d = capsules.model, mujoco.MjData(capsules.model)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    mujoco.mj_kinematics(m, d)
+    for side in ("left", "right"):
+        box = boxes.model.geom(f"{side}_sole_collision")
+        for g in foot_geoms(m):
+            if m.geom(g).name.startswith(side):
+                rot, (r, half) = d.geom_xmat[g].reshape(3, 3), m.geom_size[g][:2]
+                body = m.geom_bodyid[g]
+                for end in (-1, 1):  # in the foot body's frame
+                    p = d.xmat[body].reshape(3, 3).T @ (d.geom_xpos[g] + end * half * rot[:, 2] - d.xpos[body])
+                    assert np.all(np.abs(p - box.pos) <= box.size - r + 1e-9), (side, m.geom(g).name)
+
+
+def _upright(scene) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The scene with the pelvis free to move only up and down, the joints at the keyframe and their PD holding it."""
+    spec = mujoco.MjSpec.from_string(scene.xml)
+    for key in list(spec.keys):
+        spec.delete(key)
+    pelvis = spec.body("pelvis")
+    spec.delete(pelvis.joints[0])
+    pelvis.add_joint(name="lift", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    key = scene.model.key_qpos[0]
+    d.qpos[0], d.qpos[1:] = key[2] - pelvis.pos[2], key[7:]
+    d.ctrl[:] = scene.model.key_ctrl[0]
+    return m, d
+
+
+def test_standing_height_is_the_same_on_every_foot_and_ground():
+    """A G1 held upright (the pelvis on a vertical slide, the PD at the keyframe) settles in native MuJoCo as high on
+    sole boxes as on the capsules, on the plane as on the heightfield's flat tile; MJWarp's heightfield collider
+    holds it there too."""
+    settled = {}
+    for collider in ("box", "capsules"):
+        for terrain in ("flat", "tiles"):
+            m, d = _upright(build_scene(SceneConfig(object=None, terrain=terrain, terrain_levels=2,
+                                                    foot_collider=collider)))  # fmt: skip
+            for _ in range(int(1.0 / m.opt.timestep)):
+                mujoco.mj_step(m, d)
+            settled[collider, terrain] = d.qpos[0]
+    assert np.ptp(list(settled.values())) < 0.001, settled
+    m, d = _upright(build_scene(SceneConfig(object=None, terrain="tiles", terrain_levels=2)))
+    mw, dw = mjw.put_model(m), mjw.put_data(m, d, nconmax=64, njmax=256)
+    for _ in range(int(1.0 / m.opt.timestep)):
+        mjw.step(mw, dw)
+    assert dw.qpos.numpy()[0, 0] == pytest.approx(settled["box", "tiles"], abs=0.001)
+    assert dw.nacon.numpy()[0] == 8  # four per sole
+
+
 def test_unknown_object_and_terrain():
     with pytest.raises(ValueError, match="unknown object 'piano'"):
         SceneConfig(object="piano")
     with pytest.raises(ValueError, match="unknown terrain 'moon'"):
         SceneConfig(terrain="moon")
+    with pytest.raises(ValueError, match="unknown foot_collider 'paws'"):
+        SceneConfig(foot_collider="paws")
     with pytest.raises(ValueError, match="timestep must be positive"):
         SceneConfig(timestep=0.0)
 

@@ -26,8 +26,10 @@ def test_fuzz_counts_and_never_sees_non_finite_values(capsys):
     assert "non-finite values 0" in capsys.readouterr().out
 
 
-def test_bench_compares_randomization_and_terrain():
-    rows = bench.main(["--num-worlds", "2", "--objects", "none", "--steps", "2", "--terrain", "rough",
-                       "--compare-randomization"])  # fmt: skip
-    assert [r["scene"] for r in rows] == ["none", "none/nominal"]
+def test_bench_compares_randomization_terrain_and_feet():
+    rows = bench.main(["--num-worlds", "2", "--objects", "none", "box", "--steps", "2", "--terrain", "rough",
+                       "--compare-randomization", "--foot-colliders", "box", "capsules"])  # fmt: skip
+    pairs = [(name, feet) for feet in ("box", "capsules") for name in ("none", "box")]
+    names = [f"{name}{kind}/{feet}" for name, feet in pairs for kind in ("", "/nominal")]
+    assert [r["scene"] for r in rows] == names
     assert all(r["env_steps_per_s"] > 0 for r in rows)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
-from conftest import flat_ground, hold_commands, make_env
+from conftest import flat_ground, foot_geoms, hold_commands, lowest_point, make_env
 
 from cola_warp.assets.scene import OBJECT_JOINTS
 from cola_warp.kernels import rewards as K_rew
@@ -143,8 +143,7 @@ def _squat_poses(model: mujoco.MjModel, knees: np.ndarray) -> np.ndarray:
         d = mujoco.MjData(model)
         d.qpos[:] = q
         mujoco.mj_kinematics(model, d)
-        feet = [g for g in range(model.ngeom) if "foot" in (model.geom(g).name or "")]
-        q[2] -= min(d.geom_xpos[g][2] - model.geom_size[g][0] for g in feet)
+        q[2] -= min(lowest_point(model, d, g) for g in foot_geoms(model))
         out.append(q)
     return np.array(out)
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import warp as wp
+from scipy.spatial.transform import Rotation
 
 from cola_warp.kernels import actions as K_act
 from cola_warp.kernels import commands as K_cmd
@@ -297,16 +298,38 @@ def test_push_and_read():
 
 
 # -- terminations ------------------------------------------------------------------------------------------
-def test_flag_body_contacts():
-    """Only active contacts (dist <= 0, index < nacon) of non-foot robot geoms flag their world."""
-    illegal = arr([0, 1, 0, 1], wp.int32)  # geoms 1 and 3: e.g. a shin and the torso; 0 floor, 2 a foot
-    geom = wp.array(np.array([[0, 2], [0, 1], [3, 0], [0, 1], [0, 3]], np.int32), dtype=wp.vec2i, device=DEV)
-    dist = arr([-0.01, -0.01, 0.0, 0.02, -0.01])
-    worldid = wp.array(np.array([0, 1, 2, 3, 4], np.int32), dtype=int, device=DEV)
-    nacon = wp.array(np.array([4], np.int32), dtype=int, device=DEV)  # slot 4 is stale
-    flags = wp.zeros(5, dtype=wp.int32, device=DEV)
-    wp.launch(K_term.flag_body_contacts, 5, inputs=[nacon, geom, dist, worldid, illegal], outputs=[flags], device=DEV)
-    np.testing.assert_array_equal(flags.numpy(), [0, 1, 1, 0, 0])
+def _ramp(start: float, tan: float):
+    from cola_warp.kernels.common import Ground
+
+    g = Ground()
+    g.slope_start, g.slope_tan, g.tiled = start, tan, 0
+    g.heights, g.origin, g.resolution = wp.zeros((2, 2), dtype=float, device=DEV), wp.vec2(0.0, 0.0), 1.0
+    return g
+
+
+def test_flag_grounded_bodies():
+    """A sphere or capsule (radius r, half-length h along its z axis) flags its world when the sphere at either end
+    or the middle meets the plane of the ground under it (numpy, on flat ground and a ramp, random poses)."""
+    n, ngeom = 64, 6
+    pos = rand(n, ngeom, 3, lo=-0.5, hi=0.5)
+    pos[..., 2] = RNG.uniform(-0.05, 0.4, (n, ngeom))
+    mats = Rotation.random(n * ngeom, random_state=1).as_matrix().reshape(n, ngeom, 3, 3).astype(np.float32)
+    geoms = np.array([1, 3, 4], np.int32)  # the others are not checked
+    radius, half = np.array([0.05, 0.03, 0.07], np.float32), np.array([0.0, 0.1, 0.15], np.float32)
+    for start, tan in ((0.0, 0.0), (-0.2, 0.3)):
+        flags = wp.zeros(n, dtype=wp.int32, device=DEV)
+        wp.launch(K_term.flag_grounded_bodies, n, inputs=[wp.array(pos, dtype=wp.vec3, device=DEV),
+                  wp.array(mats, dtype=wp.mat33, device=DEV), arr(geoms, int), arr(radius), arr(half),
+                  _ramp(start, tan)], outputs=[flags], device=DEV)  # fmt: skip
+        want = np.zeros(n, np.int32)
+        for i, g in enumerate(geoms):
+            for k in (-1.0, 0.0, 1.0):
+                p = pos[:, g] + k * half[i] * mats[:, g, :, 2]
+                up = p[:, 0] > start
+                above = (p[:, 2] - np.where(up, (p[:, 0] - start) * tan, 0.0)) * np.where(up, np.cos(np.arctan(tan)), 1)
+                want |= above <= radius[i]
+        np.testing.assert_array_equal(flags.numpy(), want)
+        assert 0 < want.sum() < n
 
 
 # -- resets ------------------------------------------------------------------------------------------------

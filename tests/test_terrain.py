@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
+from conftest import foot_geoms, lowest_point
 from scipy.spatial.transform import Rotation
 
 from cola_warp.assets.scene import SceneConfig, build_scene
 from cola_warp.assets.terrain import TILE_TYPES
 from cola_warp.kernels import common as K_common
 from cola_warp.kernels import curriculum as K_cur
+from cola_warp.kernels import terminations as K_term
 from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 
@@ -88,9 +90,10 @@ def test_robot_spawns_above_the_ground_on_every_tile(terrain):
         assert np.linalg.norm(d.qpos[:2] - centre) <= 0.5 * np.sqrt(2) + 1e-6
         depth = [c.dist for c in d.contact[: d.ncon] if c.geom1 in robot or c.geom2 in robot]
         assert not depth or min(depth) > -0.002, (terrain, w, min(depth))
-        feet = [g for g in robot if "foot" in m.geom(g).name]
-        lowest = min(d.geom_xpos[g][2] - m.geom_size[g][0] - grid.height_at(*d.geom_xpos[g][:2]) for g in feet)
+        lowest = min(lowest_point(m, d, g) - grid.height_at(*d.geom_xpos[g][:2]) for g in foot_geoms(m))
         assert abs(lowest) < 0.01, (terrain, w, lowest)
+        clear = min(lowest_point(m, d, g) - grid.height_at(*d.geom_xpos[g][:2]) for g in env.body_geoms)
+        assert clear > 0.01, (terrain, w, clear)  # the rest of the robot (not colliding with the terrain) is clear
 
 
 def test_levels_move_up_and_down():
@@ -154,3 +157,49 @@ def test_carry_set_spawns_on_its_tile(terrain):
         com = heading.inv().apply(d.xipos[env.obj_body] - d.qpos[:3])
         np.testing.assert_allclose(env.t_priv_frame[w, :3].numpy(), com, atol=2e-3)
     assert m.body_rootid[pelvis] == pelvis
+
+
+def test_fall_check_agrees_with_native_contacts(tiles):
+    """A limp G1 falling down the hardest pyramid's slope (0.4 rad) in native MuJoCo, its non-foot geoms made to
+    collide with the heightfield there: the fall check flags the states in which MuJoCo has one of them touching the
+    terrain and not the others, but for states within 0.3 mm of touching."""
+    cfg = stage_config("wbc", terrain="pyramid", num_envs=1)
+    env = ColaEnv(dataclasses.replace(cfg, scene=tiles.config))
+    m, grid = mujoco.MjModel.from_xml_string(env.scene.xml), env.scene.grid
+    body = env.body_geoms
+    m.geom_conaffinity[body] |= 8
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    level = grid.levels - 1
+    x, y = grid.tile_center(level, grid.types.index("pyramid")) + np.array([2.0, 0.3])
+    d.qpos[:2] = x, y
+    d.qpos[2] += grid.height_at(x, y) + 0.02
+    d.qpos[3:7] = Rotation.from_euler("y", 0.3).as_quat()[[3, 0, 1, 2]]  # leaning downhill (+x)
+    d.ctrl[:] = 0.0
+    xpos, xmat, touching = [], [], []
+    for step in range(int(2.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        if step % 5 == 0:
+            xpos.append(d.geom_xpos.copy())
+            xmat.append(d.geom_xmat.reshape(-1, 3, 3).copy())
+            touching.append(any(c.dist <= 0 and (c.geom1 in body or c.geom2 in body) for c in d.contact[: d.ncon]))
+    xpos, xmat, touching = np.array(xpos), np.array(xmat), np.array(touching)
+    n = len(xpos)
+    flags = wp.zeros(n, dtype=wp.int32, device=DEV)
+    wp.launch(K_term.flag_grounded_bodies, n, inputs=[
+        wp.array(xpos.astype(np.float32), dtype=wp.vec3, device=DEV),
+        wp.array(xmat.astype(np.float32), dtype=wp.mat33, device=DEV), wp.array(body, dtype=int, device=DEV),
+        wp.array(env.body_geom_radius.astype(np.float32), dtype=float, device=DEV),
+        wp.array(env.body_geom_half_length.astype(np.float32), dtype=float, device=DEV), env.ground],
+        outputs=[flags], device=DEV)  # fmt: skip
+    clearance = np.full(n, np.inf)
+    for i, g in enumerate(body):
+        for k in (-1.0, 0.0, 1.0):
+            p = xpos[:, g] + k * env.body_geom_half_length[i] * xmat[:, g, :, 2]
+            normal_z = np.cos(np.arctan(np.tan(0.4)))  # the slope everywhere the robot falls here
+            above = (p[:, 2] - grid.height_at(p[:, 0], p[:, 1])) * normal_z - env.body_geom_radius[i]
+            clearance = np.minimum(clearance, above)
+    sure = np.abs(clearance) > 3e-4
+    assert touching.any() and (~touching).any()
+    np.testing.assert_array_equal(flags.numpy().astype(bool)[sure], touching[sure])
+    assert sure.mean() > 0.9

@@ -6,7 +6,9 @@ at the object's far end. The object hangs from it by a 6-DoF joint (3 slides + 3
 damping and limits and no spring inside the limits, and is welded to both palms' grasp points at the reset
 pose (the G1 has no fingers: the welds are the grasp). The object collides with the floor and with the
 robot's legs, torso and upper arms, not with the forearms and hands that hold it; the support body
-collides with nothing.
+collides with nothing. Of the robot, only the feet stand on a tiled heightfield (MJWarp collides a heightfield prism
+by prism, and the other seventeen robot geoms cost as much there as the feet while only ever touching it in a
+fall); a fall is found geometrically instead (`kernels.terminations.flag_grounded_bodies`), on every terrain.
 """
 
 from dataclasses import dataclass, field
@@ -32,10 +34,13 @@ TERRAINS = ("flat", "slope", "tiles", *TILE_TYPES[1:])
 """flat; slope (one ramp ahead, for the carry eval); tiles (every tile type, a column each, levels as rows); or the
 tiles of one type."""
 
-# Collision groups: robot (type 2, affinity 1) meets the floor (type 1) but not itself; the object (type 4,
-# affinity 1) meets the floor and the robot geoms whose affinity also has bit 4 (all but forearms and hands);
-# the support body meets nothing.
-ROBOT_CONTYPE, FLOOR_CONTYPE, OBJECT_CONTYPE = 2, 1, 4
+FOOT_COLLIDERS = ("box", "capsules")
+"""Foot collision geometry: one sole box per foot bounding the reference's seven capsules, or those capsules."""
+
+# Collision groups: robot (type 2, affinity 1) meets the floor and ramp (type 1) but not itself; the feet also meet
+# the heightfield (type 8); the object (type 4, affinity 1 | 8) meets every ground and the robot geoms whose affinity
+# also has bit 4 (all but forearms and hands); the support body meets nothing.
+ROBOT_CONTYPE, FLOOR_CONTYPE, OBJECT_CONTYPE, TERRAIN_CONTYPE = 2, 1, 4, 8
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,9 @@ class SceneConfig:
     """Tiled terrains: heightfield spacing, m."""
     terrain_seed: int = 0
     """Tiled terrains: seed of the rough tiles."""
+    foot_collider: str = "box"
+    """One of FOOT_COLLIDERS: "box" (one contact pair per foot and ground, four contacts) or "capsules" (fourteen
+    pairs; on a heightfield each capsule is tested against every prism under it)."""
     timestep: float = 0.005
     """Physics timestep, s."""
     support_mass: float = 3.0
@@ -80,6 +88,8 @@ class SceneConfig:
     def __post_init__(self) -> None:
         if self.terrain not in TERRAINS:
             raise ValueError(f"unknown terrain {self.terrain!r}; choose one of {list(TERRAINS)}")
+        if self.foot_collider not in FOOT_COLLIDERS:
+            raise ValueError(f"unknown foot_collider {self.foot_collider!r}; choose one of {list(FOOT_COLLIDERS)}")
         if self.object is not None:
             resolve_objects(self.object)
         if self.terrain_levels < 1 or self.tile_size <= 2 * 1.0 or self.terrain_resolution <= 0:
@@ -136,6 +146,42 @@ def _robot_spec(cfg: SceneConfig) -> mujoco.MjSpec:
     return spec
 
 
+def _sole_box(model: mujoco.MjModel, foot: int) -> tuple[np.ndarray, np.ndarray]:
+    """(centre, half-size) in the foot body's frame of the box bounding the foot's capsules (they lie along x)."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for g in np.flatnonzero(model.geom_bodyid == foot):
+        if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_CAPSULE or model.geom_contype[g] == 0:
+            continue
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+        radius, half = model.geom_size[g, :2]
+        for end in (-1.0, 1.0):
+            p = model.geom_pos[g] + end * half * rot.reshape(3, 3)[:, 2]
+            lo, hi = np.minimum(lo, p - radius), np.maximum(hi, p + radius)
+    return (lo + hi) / 2, (hi - lo) / 2
+
+
+def _set_feet(spec: mujoco.MjSpec, robot: mujoco.MjModel, collider: str) -> None:
+    """Feet meet the heightfield too; "box" swaps each foot's capsules for the box bounding them (same sole, same
+    friction, the same lowest point)."""
+    for name in FOOT_BODIES:
+        body = spec.body(name)
+        capsules = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_CAPSULE and g.contype]
+        if collider == "capsules":
+            for g in capsules:
+                g.conaffinity |= TERRAIN_CONTYPE
+            continue
+        centre, half = _sole_box(robot, mujoco.mj_name2id(robot, mujoco.mjtObj.mjOBJ_BODY, name))
+        first = capsules[0]
+        body.add_geom(
+            name=f"{name.split('_')[0]}_sole_collision", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=centre,
+            contype=first.contype, conaffinity=first.conaffinity | TERRAIN_CONTYPE, condim=first.condim,
+            friction=first.friction, group=first.group, rgba=first.rgba,
+        )  # fmt: skip
+        for g in capsules:
+            spec.delete(g)
+
+
 def _carry_qpos(model: mujoco.MjModel) -> np.ndarray:
     g1 = mujoco.MjModel.from_xml_path(str(G1_XML))
     q = model.qpos0.copy()
@@ -160,7 +206,7 @@ def _add_terrain(spec: mujoco.MjSpec, cfg: SceneConfig, grid: TerrainGrid | None
         contype=FLOOR_CONTYPE, conaffinity=0, rgba=[0.85, 0.85, 0.8, 1],
     )  # fmt: skip
     if grid is not None:
-        add_heightfield(spec, grid, FLOOR_CONTYPE)
+        add_heightfield(spec, grid, TERRAIN_CONTYPE)
     if cfg.terrain == "slope":
         angle = np.deg2rad(cfg.slope_deg)
         half_len, half_thick, start = 5.0, 0.1, 1.0
@@ -201,7 +247,7 @@ def _add_support_and_object(spec: mujoco.MjSpec, cfg: SceneConfig, obj: ObjectSp
     for i, (hx, hy, hz, x, y, z, _) in enumerate(obj.boxes(grip)):
         body.add_geom(
             name=f"object_box{i}", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, hz], pos=[x, y, z],
-            contype=OBJECT_CONTYPE, conaffinity=FLOOR_CONTYPE, density=0, rgba=list(obj.rgba),
+            contype=OBJECT_CONTYPE, conaffinity=FLOOR_CONTYPE | TERRAIN_CONTYPE, density=0, rgba=list(obj.rgba),
         )  # fmt: skip
     if cfg.object_meets_robot:
         _let_object_meet_robot(spec)
@@ -262,6 +308,7 @@ def build_scene(cfg: SceneConfig | None = None) -> Scene:
     mujoco.mj_kinematics(robot, data)
     palms = np.array([data.site_xpos[mujoco.mj_name2id(robot, mujoco.mjtObj.mjOBJ_SITE, s)] for s in GRASP_SITES])
     end, grip = palms.mean(0), float(abs(palms[0, 1] - palms[1, 1]) / 2)
+    _set_feet(spec, robot, cfg.foot_collider)
     grid = terrain_grid(cfg)
     _add_terrain(spec, cfg, grid)
     objects = resolve_objects(cfg.object) if cfg.object is not None else []

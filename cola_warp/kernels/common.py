@@ -83,6 +83,26 @@ def ground_height(g: Ground, x: float, y: float) -> float:
 
 
 @wp.func
+def ground_gradient(g: Ground, x: float, y: float) -> wp.vec2:
+    """(dh/dx, dh/dy) of the ground at (x, y): the ramp's, or that of the heightfield triangle under (x, y)."""
+    if g.tiled == 0:
+        return wp.vec2(wp.where(x > g.slope_start, g.slope_tan, 0.0), 0.0)
+    u = (x - g.origin[0]) / g.resolution
+    v = (y - g.origin[1]) / g.resolution
+    c0 = wp.clamp(int(wp.floor(u)), 0, g.heights.shape[1] - 2)
+    r0 = wp.clamp(int(wp.floor(v)), 0, g.heights.shape[0] - 2)
+    fu = wp.clamp(u - float(c0), 0.0, 1.0)
+    fv = wp.clamp(v - float(r0), 0.0, 1.0)
+    h00 = g.heights[r0, c0]
+    h10 = g.heights[r0, c0 + 1]
+    h01 = g.heights[r0 + 1, c0]
+    h11 = g.heights[r0 + 1, c0 + 1]
+    if fu >= fv:
+        return wp.vec2(h10 - h00, h11 - h10) / g.resolution
+    return wp.vec2(h11 - h01, h01 - h00) / g.resolution
+
+
+@wp.func
 def phi(x: float) -> float:
     """The paper's kernel φ(x) = exp(-|x|)."""
     return wp.exp(-wp.abs(x))

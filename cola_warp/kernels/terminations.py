@@ -3,27 +3,37 @@ diverged physics; time-outs apart."""
 
 import warp as wp
 
+from cola_warp.kernels.common import Ground, ground_gradient, ground_height
 from cola_warp.kernels.state import CarryState, RobotState
 
 wp.set_module_options({"enable_backward": False})
 
 
 @wp.kernel
-def flag_body_contacts(
-    nacon: wp.array[int],
-    geom: wp.array[wp.vec2i],
-    dist: wp.array[float],
-    worldid: wp.array[int],
-    illegal: wp.array[wp.int32],
+def flag_grounded_bodies(
+    geom_xpos: wp.array2d[wp.vec3],
+    geom_xmat: wp.array2d[wp.mat33],
+    geoms: wp.array[int],
+    radius: wp.array[float],
+    half_length: wp.array[float],
+    ground: Ground,
     flags: wp.array[wp.int32],
 ):
-    """flags[w] = 1 where a robot geom other than the feet touches the ground (one thread per contact slot)."""
-    i = wp.tid()
-    if i >= nacon[0] or dist[i] > 0.0:
-        return
-    g = geom[i]
-    if illegal[g[0]] != 0 or illegal[g[1]] != 0:
-        flags[worldid[i]] = 1
+    """flags[w] = 1 where one of `geoms` (the robot's, but the feet; spheres with half_length 0, capsules along
+    their z axis) reaches the ground: the sphere at either end or the middle of a capsule meets the plane of the
+    ground under its centre (exact on a plane and on a ramp or heightfield triangle it lies on). The heightfield does
+    not collide with these geoms, so this is how a fall on it is seen; the same rule serves every terrain."""
+    w = wp.tid()
+    for i in range(geoms.shape[0]):
+        g = geoms[i]
+        m = geom_xmat[w, g]
+        axis = wp.vec3(m[0, 2], m[1, 2], m[2, 2]) * half_length[i]
+        for k in range(3):
+            p = geom_xpos[w, g] + axis * float(k - 1)
+            slope = ground_gradient(ground, p[0], p[1])
+            above = (p[2] - ground_height(ground, p[0], p[1])) / wp.sqrt(1.0 + wp.dot(slope, slope))
+            if above <= radius[i]:
+                flags[w] = 1
 
 
 @wp.kernel

@@ -52,6 +52,17 @@ def _body(model: mujoco.MjModel, name: str) -> int:
     return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
 
 
+def _sphere_or_capsule_sizes(model: mujoco.MjModel, geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(radius, half-length) of each geom, half-length 0 for a sphere; the fall check knows no other shape."""
+    kinds = model.geom_type[geoms]
+    allowed = (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE)
+    if not np.isin(kinds, allowed).all():
+        bad = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) for g in geoms[~np.isin(kinds, allowed)]]
+        raise ValueError(f"the fall check handles sphere and capsule robot geoms only; {bad} are neither")
+    capsule = kinds == mujoco.mjtGeom.mjGEOM_CAPSULE
+    return model.geom_size[geoms, 0].copy(), np.where(capsule, model.geom_size[geoms, 1], 0.0)
+
+
 class ColaEnv:
     """Batched env over `cfg.num_envs` worlds. `step(actions)` → (obs TensorDict, reward, done, extras)."""
 
@@ -106,7 +117,8 @@ class ColaEnv:
         self.foot_bodies = [_body(m, b) for b in FOOT_BODIES]
         robot = m.body_rootid[m.geom_bodyid] == _body(m, "pelvis")
         feet = np.isin(m.geom_bodyid, self.foot_bodies)
-        self.illegal_contact_geoms = (robot & ~feet & (m.geom_contype != 0)).astype(np.int32)
+        self.body_geoms = np.flatnonzero(robot & ~feet & (m.geom_contype != 0)).astype(np.int32)
+        self.body_geom_radius, self.body_geom_half_length = _sphere_or_capsule_sizes(m, self.body_geoms)
         self.ground = self._ground()
         self.tiles = self._tiles()
         d = mujoco.MjData(m)
@@ -207,7 +219,9 @@ class ColaEnv:
         self.t_nominal_ipos = f32(mdl.body_ipos)
         self.t_nominal_kp, self.t_nominal_kd = f32(self.nominal_kp), f32(self.nominal_kd)
         self.physics_ranges = self._physics_ranges()
-        self.t_illegal_geoms = torch.as_tensor(self.illegal_contact_geoms, device=dev)
+        self.t_body_geoms = torch.as_tensor(self.body_geoms, device=dev)
+        self.t_body_geom_radius = f32(self.body_geom_radius)
+        self.t_body_geom_half_length = f32(self.body_geom_half_length)
         # derived state, by name (torch tensors `robot_<field>` / `carry_<field>`, warp structs over them)
         self.robot_state = self._struct(K_state.RobotState, "robot", {
             "lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
@@ -383,9 +397,9 @@ class ColaEnv:
             self.obj_body, self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"],
             self.robot_state, self.carry_state])  # fmt: skip
         if tc.body_contact:
-            con = d.contact
-            wp.launch(K_term.flag_body_contacts, d.naconmax, inputs=[d.nacon, con.geom, con.dist, con.worldid,
-                      v["illegal_geoms"]], outputs=[v["body_contact"]])  # fmt: skip
+            wp.launch(K_term.flag_grounded_bodies, n, inputs=[
+                d.geom_xpos, d.geom_xmat, v["body_geoms"], v["body_geom_radius"], v["body_geom_half_length"],
+                self.ground], outputs=[v["body_contact"]])  # fmt: skip
         wp.launch(K_term.check_terminations, n, inputs=[
             self.robot_state, self.carry_state, self.world.bad, v["body_contact"], v["step"], self.max_episode_length,
             tc.min_base_height, float(np.cos(tc.max_tilt)), float(np.cos(tc.max_object_tilt)), tc.max_end_drop,
