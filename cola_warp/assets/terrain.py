@@ -1,7 +1,8 @@
 """Tiled terrain shared by all worlds: one MuJoCo heightfield of square tiles, a row per difficulty level and a
 column per tile type (flat, pyramid slopes, rough ground, waves), each world spawning on the centre platform of
 its own tile. MJWarp 4.0 collides a heightfield with spheres, capsules, boxes and the other convex primitives
-(its convex pipeline, per heightfield prism), which covers every collision geom of the G1 and the objects."""
+(its convex pipeline, per heightfield prism under the geom), which covers every collision geom of the G1 and the
+objects; the scene lets only the feet and the object meet it (`scene.py`)."""
 
 from dataclasses import dataclass
 
