@@ -249,14 +249,15 @@ def test_slope_terrain():
     assert mujoco.mj_name2id(flat.model, mujoco.mjtObj.mjOBJ_GEOM, "slope") < 0
 
 
-def test_sole_box_bounds_the_foot_capsules():
-    """The "box" foot is the box around the reference's seven capsules: the same lowest point, the capsules inside
-    it, the same masses; "capsules" keeps them. Both meet the heightfield; no other robot geom does."""
-    boxes, capsules = (build_scene(SceneConfig(object=None, terrain="tiles", terrain_levels=2, foot_collider=c))
-                       for c in ("box", "capsules"))  # fmt: skip
-    np.testing.assert_array_equal(boxes.model.body_mass, capsules.model.body_mass)
-    for scene, count in ((boxes, 2), (capsules, 14)):
-        m = scene.model
+def test_sole_colliders_bound_the_foot_capsules():
+    """The "box" foot is the box around the reference's seven capsules (they lie inside it), "spheres" are four
+    spheres of their radius inside that box's bottom corners, "capsules" keeps them: the same lowest point, the
+    same masses. The feet meet the heightfield; no other robot geom does."""
+    scenes = {c: build_scene(SceneConfig(object=None, terrain="tiles", terrain_levels=2, foot_collider=c))
+              for c in ("spheres", "box", "capsules")}  # fmt: skip
+    for collider, count in (("spheres", 8), ("box", 2), ("capsules", 14)):
+        m = scenes[collider].model
+        np.testing.assert_array_equal(m.body_mass, scenes["capsules"].model.body_mass)
         d = mujoco.MjData(m)
         mujoco.mj_resetDataKeyframe(m, d, 0)
         mujoco.mj_kinematics(m, d)
@@ -267,11 +268,12 @@ def test_sole_box_bounds_the_foot_capsules():
         robot = np.flatnonzero((m.body_rootid[m.geom_bodyid] == 1) & (m.geom_contype != 0))
         meets = robot[(m.geom_conaffinity[robot] & m.geom_contype[terrain]) != 0]
         assert sorted(meets) == sorted(feet)
-    m, d = capsules.model, mujoco.MjData(capsules.model)
+    m, d = scenes["capsules"].model, mujoco.MjData(scenes["capsules"].model)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     mujoco.mj_kinematics(m, d)
+    spheres = scenes["spheres"].model
     for side in ("left", "right"):
-        box = boxes.model.geom(f"{side}_sole_collision")
+        box = scenes["box"].model.geom(f"{side}_sole_collision")
         for g in foot_geoms(m):
             if m.geom(g).name.startswith(side):
                 rot, (r, half) = d.geom_xmat[g].reshape(3, 3), m.geom_size[g][:2]
@@ -279,6 +281,11 @@ def test_sole_box_bounds_the_foot_capsules():
                 for end in (-1, 1):  # in the foot body's frame
                     p = d.xmat[body].reshape(3, 3).T @ (d.geom_xpos[g] + end * half * rot[:, 2] - d.xpos[body])
                     assert np.all(np.abs(p - box.pos) <= box.size - r + 1e-9), (side, m.geom(g).name)
+        corners = np.array([spheres.geom(f"{side}_sole{i}_collision").pos for i in range(4)])
+        r = spheres.geom(f"{side}_sole0_collision").size[0]
+        np.testing.assert_allclose(corners.min(0)[:2] - r, box.pos[:2] - box.size[:2], atol=1e-9)
+        np.testing.assert_allclose(corners.max(0)[:2] + r, box.pos[:2] + box.size[:2], atol=1e-9)
+        np.testing.assert_allclose(corners[:, 2] - r, box.pos[2] - box.size[2], atol=1e-9)
 
 
 def _upright(scene) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -299,10 +306,10 @@ def _upright(scene) -> tuple[mujoco.MjModel, mujoco.MjData]:
 
 def test_standing_height_is_the_same_on_every_foot_and_ground():
     """A G1 held upright (the pelvis on a vertical slide, the PD at the keyframe) settles in native MuJoCo as high on
-    sole boxes as on the capsules, on the plane as on the heightfield's flat tile; MJWarp's heightfield collider
-    holds it there too."""
+    sole spheres or boxes as on the capsules, on the plane as on the heightfield's flat tile; MJWarp's heightfield
+    collider holds it there too (default feet)."""
     settled = {}
-    for collider in ("box", "capsules"):
+    for collider in ("spheres", "box", "capsules"):
         for terrain in ("flat", "tiles"):
             m, d = _upright(build_scene(SceneConfig(object=None, terrain=terrain, terrain_levels=2,
                                                     foot_collider=collider)))  # fmt: skip
@@ -314,8 +321,8 @@ def test_standing_height_is_the_same_on_every_foot_and_ground():
     mw, dw = mjw.put_model(m), mjw.put_data(m, d, nconmax=64, njmax=256)
     for _ in range(int(1.0 / m.opt.timestep)):
         mjw.step(mw, dw)
-    assert dw.qpos.numpy()[0, 0] == pytest.approx(settled["box", "tiles"], abs=0.001)
-    assert dw.nacon.numpy()[0] == 8  # four per sole
+    assert dw.qpos.numpy()[0, 0] == pytest.approx(settled["spheres", "tiles"], abs=0.001)
+    assert dw.nacon.numpy()[0] >= 8  # at least one per sphere
 
 
 def test_unknown_object_and_terrain():

@@ -34,8 +34,9 @@ TERRAINS = ("flat", "slope", "tiles", *TILE_TYPES[1:])
 """flat; slope (one ramp ahead, for the carry eval); tiles (every tile type, a column each, levels as rows); or the
 tiles of one type."""
 
-FOOT_COLLIDERS = ("box", "capsules")
-"""Foot collision geometry: one sole box per foot bounding the reference's seven capsules, or those capsules."""
+FOOT_COLLIDERS = ("spheres", "box", "capsules")
+"""Foot collision geometry: four spheres at the corners of the reference's seven sole capsules, the box bounding
+those capsules, or the capsules themselves."""
 
 # Collision groups: robot (type 2, affinity 1) meets the floor and ramp (type 1) but not itself; the feet also meet
 # the heightfield (type 8); the object (type 4, affinity 1 | 8) meets every ground and the robot geoms whose affinity
@@ -61,9 +62,10 @@ class SceneConfig:
     """Tiled terrains: heightfield spacing, m."""
     terrain_seed: int = 0
     """Tiled terrains: seed of the rough tiles."""
-    foot_collider: str = "box"
-    """One of FOOT_COLLIDERS: "box" (one contact pair per foot and ground, four contacts) or "capsules" (fourteen
-    pairs; on a heightfield each capsule is tested against every prism under it)."""
+    foot_collider: str = "spheres"
+    """One of FOOT_COLLIDERS. On a heightfield MJWarp tests each foot geom against every prism under it: a sphere
+    (a point with a margin) is the cheapest test, a box (penetration by EPA) the dearest; "capsules" are fourteen
+    pairs."""
     timestep: float = 0.005
     """Physics timestep, s."""
     support_mass: float = 3.0
@@ -162,22 +164,29 @@ def _sole_box(model: mujoco.MjModel, foot: int) -> tuple[np.ndarray, np.ndarray]
 
 
 def _set_feet(spec: mujoco.MjSpec, robot: mujoco.MjModel, collider: str) -> None:
-    """Feet meet the heightfield too; "box" swaps each foot's capsules for the box bounding them (same sole, same
-    friction, the same lowest point)."""
+    """Feet meet the heightfield too; "box" and "spheres" swap each foot's capsules for the box bounding them or
+    for spheres of the capsules' radius at that box's bottom corners (the same sole outline, friction and lowest
+    point)."""
     for name in FOOT_BODIES:
         body = spec.body(name)
         capsules = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_CAPSULE and g.contype]
+        first = capsules[0]
+        style = dict(contype=first.contype, conaffinity=first.conaffinity | TERRAIN_CONTYPE, condim=first.condim,
+                     friction=first.friction, group=first.group, rgba=first.rgba)  # fmt: skip
         if collider == "capsules":
             for g in capsules:
-                g.conaffinity |= TERRAIN_CONTYPE
+                g.conaffinity = style["conaffinity"]
             continue
         centre, half = _sole_box(robot, mujoco.mj_name2id(robot, mujoco.mjtObj.mjOBJ_BODY, name))
-        first = capsules[0]
-        body.add_geom(
-            name=f"{name.split('_')[0]}_sole_collision", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=centre,
-            contype=first.contype, conaffinity=first.conaffinity | TERRAIN_CONTYPE, condim=first.condim,
-            friction=first.friction, group=first.group, rgba=first.rgba,
-        )  # fmt: skip
+        side = name.split("_")[0]
+        if collider == "box":
+            body.add_geom(name=f"{side}_sole_collision", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=centre, **style)
+        else:
+            r = first.size[0]
+            for i, (sx, sy) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
+                corner = centre + np.array([sx * (half[0] - r), sy * (half[1] - r), r - half[2]])
+                body.add_geom(name=f"{side}_sole{i}_collision", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0],
+                              pos=corner, **style)  # fmt: skip
         for g in capsules:
             spec.delete(g)
 
