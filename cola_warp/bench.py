@@ -174,7 +174,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--foot-colliders", nargs="+", default=["box"], choices=FOOT_COLLIDERS,
                    help="foot collision geometry; several: each scene once per collider")  # fmt: skip
     p.add_argument("--compare-randomization", action="store_true",
-                   help="also time each scene with nominal physics on flat ground")  # fmt: skip
+                   help="also time each scene with nominal physics on flat ground (and, off flat ground, randomized on "
+                        "flat ground)")  # fmt: skip
     p.add_argument("--nconmax", type=int, default=None, help="contacts per world (default: sized from the scene)")
     p.add_argument("--njmax", type=int, default=None, help="constraint rows per world (default: sized from the scene)")
     p.add_argument("--compare-object-collision", action="store_true",
@@ -238,7 +239,10 @@ def _bench_scenes(args) -> list[tuple[str, SceneConfig, bool]]:
                 scene = SceneConfig(object=obj, terrain=args.terrain, foot_collider=feet, object_meets_robot=False)
                 out.append((f"{name}/floor-only{tag}", scene, True))
             if args.compare_randomization:
-                out.append((f"{name}/nominal{tag}", SceneConfig(object=obj, foot_collider=feet), False))
+                flat = SceneConfig(object=obj, foot_collider=feet)
+                if args.terrain != "flat":  # splits the cost: terrain (this row against the first), randomization
+                    out.append((f"{name}/flat{tag}", flat, True))
+                out.append((f"{name}/nominal{tag}", flat, False))
     return out
 
 

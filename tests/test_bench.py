@@ -30,6 +30,6 @@ def test_bench_compares_randomization_terrain_and_feet():
     rows = bench.main(["--num-worlds", "2", "--objects", "none", "box", "--steps", "2", "--terrain", "rough",
                        "--compare-randomization", "--foot-colliders", "box", "capsules"])  # fmt: skip
     pairs = [(name, feet) for feet in ("box", "capsules") for name in ("none", "box")]
-    names = [f"{name}{kind}/{feet}" for name, feet in pairs for kind in ("", "/nominal")]
+    names = [f"{name}{kind}/{feet}" for name, feet in pairs for kind in ("", "/flat", "/nominal")]
     assert [r["scene"] for r in rows] == names
     assert all(r["env_steps_per_s"] > 0 for r in rows)

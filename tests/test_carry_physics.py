@@ -96,20 +96,8 @@ def test_applied_velocity_is_tracked_in_the_world_frame_with_a_yawed_object():
     # the reward: the object's centre of mass moving at the applied velocity, whatever the object's heading
     n = 1
     robot = K_state.RobotState()
-    per_foot = (
-        "foot_pos",
-        "foot_vel",
-        "foot_contact",
-        "foot_height",
-        "air_time",
-        "contact_time",
-        "swing_reached",
-        "knee_pos",
-        "grasp_pos",
-        "grasp_quat",
-    )
     for name, var in K_state.RobotState.vars.items():
-        setattr(robot, name, wp.zeros((n, 2) if name in per_foot else n, dtype=var.type.dtype, device="cpu"))
+        setattr(robot, name, wp.zeros((n, 2) if var.type.ndim == 2 else n, dtype=var.type.dtype, device="cpu"))
     carry = K_state.CarryState()
     for name in K_state.CarryState.vars:
         dtype = K_state.CarryState.vars[name].type.dtype

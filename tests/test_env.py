@@ -353,3 +353,43 @@ def test_stepping_shaping_on_a_lifted_leg():
     assert len(rising) >= 10 and rising == pytest.approx(w.feet_air_time * dt * dt, rel=0.05)
     assert max(air) == pytest.approx(w.feet_air_time * dt * 0.4, rel=1e-3)
     assert reached and swing[-1] == 0.0
+
+
+@pytest.mark.parametrize("collider", ["spheres", "box", "capsules"])
+def test_foot_clearance_is_mujocos_distance_to_the_ground(collider):
+    """Each foot's clearance (its colliders' lowest point above the ground) equals native MuJoCo's distance from
+    the foot's geoms to the floor and the ramp (`mj_geomDistance`), feet on the floor and on a 10 degree ramp, raised
+    and tilted; the contact flag is that clearance under CONTACT_CLEARANCE."""
+    import mujoco
+    import mujoco_warp as mjw
+
+    from cola_warp.assets.scene import SceneConfig
+    from cola_warp.kernels.state import CONTACT_CLEARANCE
+
+    n = 6
+    scene = SceneConfig(object=None, terrain="slope", slope_deg=10.0, foot_collider=collider)
+    env = ColaEnv(stage_config("wbc", num_envs=n, scene=scene, resets=ResetConfig(joint_noise=0.0),
+                               randomization=RandomizationConfig.off()))  # fmt: skip
+    env.reset()
+    qpos = env.world.qpos.clone()
+    qpos[:, 0] = torch.tensor([0.0, 0.0, 0.0, 2.0, 2.0, 2.0])  # the ramp starts at x = 1 m
+    ramp = 2.0 * np.tan(np.radians(10.0)) - 1.0 * np.tan(np.radians(10.0))
+    qpos[:, 2] += torch.tensor([0.0, 0.01, 0.05, ramp, ramp + 0.01, ramp + 0.05])
+    pitch = torch.tensor([0.0, 0.15, -0.1, 0.17, 0.0, 0.3])  # rad, about y
+    qpos[:, 3], qpos[:, 5] = torch.cos(pitch / 2), torch.sin(pitch / 2)
+    env.world.qpos.copy_(qpos)
+    env.world.qvel.zero_()
+    mjw.kinematics(env.world.model, env.world.data)  # poses of this qpos (after a step they lag it by a substep)
+    env._post_physics()
+    m = env.scene.model
+    d = mujoco.MjData(m)
+    grounds = [m.geom(name).id for name in ("floor", "slope")]
+    feet = [[g for g in range(m.ngeom) if m.geom_bodyid[g] == b and m.geom_contype[g]] for b in env.foot_bodies]
+    fromto = np.zeros(6)
+    for w in range(n):
+        d.qpos[:] = env.world.qpos[w].numpy()
+        mujoco.mj_forward(m, d)
+        for f in range(2):
+            native = min(mujoco.mj_geomDistance(m, d, g, ground, 0.5, fromto) for g in feet[f] for ground in grounds)
+            assert env.t_robot_foot_clearance[w, f].item() == pytest.approx(native, abs=2e-4), (w, f)
+            assert bool(env.t_robot_foot_contact[w, f]) == (native < CONTACT_CLEARANCE), (w, f)

@@ -21,8 +21,9 @@ from cola_warp.tasks.config import RewardWeights
 DEV = "cpu"
 RNG = np.random.default_rng(1)
 ROBOT = {"lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
-         "foot_vel": (2, 3), "foot_contact": (2,), "foot_height": (2,), "air_time": (2,), "contact_time": (2,),
-         "swing_reached": (2,), "knee_pos": (2, 3), "grasp_pos": (2, 3), "grasp_quat": (2, 4)}  # fmt: skip
+         "foot_vel": (2, 3), "foot_contact": (2,), "foot_clearance": (2,), "foot_height": (2,), "air_time": (2,),
+         "contact_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3), "grasp_pos": (2, 3),
+         "grasp_quat": (2, 4)}  # fmt: skip
 CARRY = {"robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
          "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)}  # fmt: skip
 
@@ -202,17 +203,29 @@ def test_derive_state():
     carry, c0 = struct(K_state.CarryState, CARRY, n, {"quat": quat_xyzw(n)})
     slope = (1.0, 0.1)
     qpos[2, 0] = site[2, 1, 0] = 2.0  # on the slope, 0.1 m up
+    feet = (0, 3)  # foot bodies: the left one near the ground, the right one lifted
+    xpos[:, 0, 2], xpos[:, 3, 2] = rand(n, lo=0.0, hi=0.06), 0.4
+    xpos[2, 0, 0] = 2.0  # on the slope
+    sole, radius = rand(2, 3, 3, lo=-0.05, hi=0.05), rand(2, 3, lo=0.0, hi=0.02)
     wp.launch(K_state.derive_state, n, inputs=[
         arr(qpos), arr(qvel), arr(xpos, wp.vec3), arr(xquat, wp.quat), arr(xipos, wp.vec3), arr(site, wp.vec3),
-        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), wp.vec2i(3, 5), 4, 13, 4, dt, _ramp(*slope), arr(length),
-        arr(fresh, wp.int32), robot, carry], device=DEV)  # fmt: skip
+        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), wp.vec2i(3, 5), wp.vec2i(*feet), arr(sole, wp.vec3), arr(radius), 4,
+        13, 4, dt, _ramp(*slope), arr(length), arr(fresh, wp.int32), robot, carry], device=DEV)  # fmt: skip
     rot = Rotation.from_quat(q)
     ground = lambda x: np.maximum(0.0, (x - slope[0]) * slope[1])  # noqa: E731
+    normal_z = lambda x: np.where(x > slope[0], np.cos(np.arctan(slope[1])), 1.0)  # noqa: E731
+    clearance = np.zeros((n, 2))
+    for f, b in enumerate(feet):
+        p = xpos[:, b, None] + np.stack([Rotation.from_quat(xq[:, b]).apply(sole[f, k]) for k in range(3)], axis=1)
+        above = (p[..., 2] - ground(p[..., 0])) * normal_z(p[..., 0]) - radius[f]
+        clearance[:, f] = above.min(1)
     np.testing.assert_allclose(robot.lin_vel.numpy(), qvel[:, :3], rtol=1e-6)
     np.testing.assert_allclose(robot.ang_vel.numpy(), rot.apply(qvel[:, 3:6]), rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(robot.gravity_b.numpy(), rot.inv().apply([0, 0, -1.0]), rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(robot.height.numpy(), qpos[:, 2] - ground(qpos[:, 0]), rtol=1e-5)
-    contact = site[:, :2, 2] - ground(site[:, :2, 0]) < K_state.CONTACT_HEIGHT
+    np.testing.assert_allclose(robot.foot_clearance.numpy(), clearance, rtol=1e-4, atol=1e-5)
+    contact = clearance < K_state.CONTACT_CLEARANCE
+    assert contact[:, 0].any() and not contact[:, 1].any()
     np.testing.assert_array_equal(robot.foot_contact.numpy(), contact)
     np.testing.assert_allclose(robot.foot_height.numpy(), site[:, :2, 2] - ground(site[:, :2, 0]), rtol=1e-5)
     np.testing.assert_allclose(robot.knee_pos.numpy(), xpos[:, [3, 5]], rtol=1e-6)

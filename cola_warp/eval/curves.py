@@ -71,10 +71,16 @@ def plot_curves(runs: dict[str, dict[str, np.ndarray]], path: str, smooth: int =
                 ax.plot(run["it"], trailing_mean(run[key], smooth), label=name)
         ax.set(xlabel="iteration", title=label)
         ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(keys) :]:
+    free = list(axes.flat)[len(keys) :]
+    for ax in free:
         ax.axis("off")
-    fig.tight_layout()
-    fig.legend(*axes.flat[0].get_legend_handles_labels(), loc="lower right", fontsize="small")  # in a free panel
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    if free:
+        free[0].legend(handles, labels, loc="center", fontsize="small")
+        fig.tight_layout()
+    else:  # every panel is used: the legend goes above them
+        fig.legend(handles, labels, loc="upper center", ncol=min(len(labels), 4), fontsize="small")
+        fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.95))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return [k for k, _ in keys]

@@ -103,6 +103,14 @@ def ground_gradient(g: Ground, x: float, y: float) -> wp.vec2:
 
 
 @wp.func
+def height_above_ground(g: Ground, p: wp.vec3) -> float:
+    """Distance of p from the plane of the ground under it (along that plane's normal), m: exact for a point over
+    a plane, the ramp or the heightfield triangle it is over."""
+    slope = ground_gradient(g, p[0], p[1])
+    return (p[2] - ground_height(g, p[0], p[1])) / wp.sqrt(1.0 + wp.dot(slope, slope))
+
+
+@wp.func
 def phi(x: float) -> float:
     """The paper's kernel φ(x) = exp(-|x|)."""
     return wp.exp(-wp.abs(x))

@@ -5,12 +5,13 @@ over the policy step; the interaction force is the mean over the step's physics 
 
 import warp as wp
 
-from cola_warp.kernels.common import Ground, ground_height, qpos_quat
+from cola_warp.kernels.common import Ground, ground_height, height_above_ground, qpos_quat
 
 wp.set_module_options({"enable_backward": False})
 
-CONTACT_HEIGHT = 0.04
-"""A foot whose site is less than this above the terrain is in contact, m."""
+CONTACT_CLEARANCE = 0.005
+"""A foot whose lowest collider point is less than this above the terrain is in contact, m (Isaac Lab's contact
+sensor counts a touch; the margin covers soft-contact give, about 1 mm, and the terrain's creases)."""
 SWING_HEIGHT = 0.093
 """Height above the terrain a swinging foot site should reach, m: the release's 0.13 m for the ankle-roll link
 origin, less the site's 0.037 m below that origin."""
@@ -37,7 +38,9 @@ class RobotState:
     foot_vel: wp.array2d[wp.vec3]
     """Foot site velocities over the policy step, world."""
     foot_contact: wp.array2d[wp.int32]
-    """1 where a foot site is within CONTACT_HEIGHT of the terrain (rewards and critic read the same flag)."""
+    """1 where a foot's clearance is under CONTACT_CLEARANCE (rewards and critic read the same flag)."""
+    foot_clearance: wp.array2d[float]
+    """Lowest point of each foot's colliders above the plane of the ground under it, m."""
     foot_height: wp.array2d[float]
     """Foot site height above the terrain below it, m."""
     air_time: wp.array2d[float]
@@ -120,6 +123,19 @@ def _gait_timers(robot: RobotState, w: int, f: int, contact: bool, new: bool, at
             robot.swing_reached[w, f] = 1
 
 
+@wp.func
+def _sole_clearance(xpos: wp.vec3, xquat_mj: wp.quat, points: wp.array2d[wp.vec3], radius: wp.array2d[float],
+                    f: int, ground: Ground) -> float:  # fmt: skip
+    """Lowest of foot f's collider points (spheres of `radius` at `points`, in the foot body's frame) above the
+    ground; xquat_mj is MuJoCo's (w, x, y, z)."""
+    rot = wp.normalize(wp.quat(xquat_mj[1], xquat_mj[2], xquat_mj[3], xquat_mj[0]))
+    lowest = float(1.0e6)
+    for k in range(points.shape[1]):
+        p = xpos + wp.quat_rotate(rot, points[f, k])
+        lowest = wp.min(lowest, height_above_ground(ground, p) - radius[f, k])
+    return lowest
+
+
 @wp.kernel
 def derive_state(
     qpos: wp.array2d[float],
@@ -131,6 +147,9 @@ def derive_state(
     sites: wp.vec4i,
     hand_bodies: wp.vec2i,
     knee_bodies: wp.vec2i,
+    foot_bodies: wp.vec2i,
+    sole_points: wp.array2d[wp.vec3],
+    sole_radius: wp.array2d[float],
     obj_body: int,
     support_qvel: int,
     substeps: int,
@@ -141,7 +160,9 @@ def derive_state(
     robot: RobotState,
     carry: CarryState,
 ):
-    """sites = (left foot, right foot, left grasp, right grasp) site ids; obj_body < 0 for no object."""
+    """sites = (left foot, right foot, left grasp, right grasp) site ids; sole_points / sole_radius (2, K): each
+    foot's collision geometry as K spheres in its body's frame (a box's corners with radius 0); obj_body < 0 for no
+    object."""
     w = wp.tid()
     q = qpos_quat(qpos, w, 3)
     root = wp.vec3(qpos[w, 0], qpos[w, 1], qpos[w, 2])
@@ -161,8 +182,11 @@ def derive_state(
             robot.foot_vel[w, f] = (p - robot.foot_pos[w, f]) / dt
         robot.foot_pos[w, f] = p
         h = p[2] - ground_height(ground, p[0], p[1])
-        contact = h < CONTACT_HEIGHT
+        b = foot_bodies[f]
+        clearance = _sole_clearance(xpos[w, b], xquat[w, b], sole_points, sole_radius, f, ground)
+        contact = clearance < CONTACT_CLEARANCE
         robot.foot_height[w, f] = h
+        robot.foot_clearance[w, f] = clearance
         robot.foot_contact[w, f] = wp.where(contact, 1, 0)
         _gait_timers(robot, w, f, contact, new, wp.abs(h - SWING_HEIGHT) < SWING_TOLERANCE, dt)
         robot.knee_pos[w, f] = xpos[w, knee_bodies[f]]

@@ -3,7 +3,7 @@ diverged physics; time-outs apart."""
 
 import warp as wp
 
-from cola_warp.kernels.common import Ground, ground_gradient, ground_height
+from cola_warp.kernels.common import Ground, height_above_ground
 from cola_warp.kernels.state import CarryState, RobotState
 
 wp.set_module_options({"enable_backward": False})
@@ -29,10 +29,7 @@ def flag_grounded_bodies(
         m = geom_xmat[w, g]
         axis = wp.vec3(m[0, 2], m[1, 2], m[2, 2]) * half_length[i]
         for k in range(3):
-            p = geom_xpos[w, g] + axis * float(k - 1)
-            slope = ground_gradient(ground, p[0], p[1])
-            above = (p[2] - ground_height(ground, p[0], p[1])) / wp.sqrt(1.0 + wp.dot(slope, slope))
-            if above <= radius[i]:
+            if height_above_ground(ground, geom_xpos[w, g] + axis * float(k - 1)) <= radius[i]:
                 flags[w] = 1
 
 

@@ -63,6 +63,34 @@ def _sphere_or_capsule_sizes(model: mujoco.MjModel, geoms: np.ndarray) -> tuple[
     return model.geom_size[geoms, 0].copy(), np.where(capsule, model.geom_size[geoms, 1], 0.0)
 
 
+def _sole_points(model: mujoco.MjModel, bodies: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Each foot's colliders as spheres in its body's frame: (2, K, 3) centres and (2, K) radii (a sphere itself, a
+    capsule's two end spheres, a box's eight corners with radius 0)."""
+    points, radii = [], []
+    for body in bodies:
+        pts, rad = [], []
+        for g in np.flatnonzero((model.geom_bodyid == body) & (model.geom_contype != 0)):
+            rot = np.zeros(9)
+            mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+            rot, size, kind = rot.reshape(3, 3), model.geom_size[g], model.geom_type[g]
+            if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+                local, r = np.zeros((1, 3)), size[0]
+            elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+                local, r = np.outer([-1.0, 1.0], [0.0, 0.0, size[1]]), size[0]
+            elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+                local, r = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * size, 0.0
+            else:
+                raise ValueError(f"foot geom {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g))} is not a "
+                                 "sphere, capsule or box")  # fmt: skip
+            pts += list(model.geom_pos[g] + local @ rot.T)
+            rad += [r] * len(local)
+        points.append(pts)
+        radii.append(rad)
+    if len({len(p) for p in points}) != 1 or not points[0]:
+        raise ValueError(f"the feet have {[len(p) for p in points]} collider points; both need the same, at least one")
+    return np.array(points), np.array(radii)
+
+
 class ColaEnv:
     """Batched env over `cfg.num_envs` worlds. `step(actions)` → (obs TensorDict, reward, done, extras)."""
 
@@ -115,6 +143,7 @@ class ColaEnv:
         self.hand_bodies = wp.vec2i(*(_body(m, b) for b in PALM_BODIES))
         self.knee_bodies = wp.vec2i(_body(m, "left_knee_link"), _body(m, "right_knee_link"))
         self.foot_bodies = [_body(m, b) for b in FOOT_BODIES]
+        self.sole_points, self.sole_radius = _sole_points(m, self.foot_bodies)
         robot = m.body_rootid[m.geom_bodyid] == _body(m, "pelvis")
         feet = np.isin(m.geom_bodyid, self.foot_bodies)
         self.body_geoms = np.flatnonzero(robot & ~feet & (m.geom_contype != 0)).astype(np.int32)
@@ -220,13 +249,15 @@ class ColaEnv:
         self.t_nominal_kp, self.t_nominal_kd = f32(self.nominal_kp), f32(self.nominal_kd)
         self.physics_ranges = self._physics_ranges()
         self.t_body_geoms = torch.as_tensor(self.body_geoms, device=dev)
+        self.t_sole_points, self.t_sole_radius = f32(self.sole_points), f32(self.sole_radius)
         self.t_body_geom_radius = f32(self.body_geom_radius)
         self.t_body_geom_half_length = f32(self.body_geom_half_length)
         # derived state, by name (torch tensors `robot_<field>` / `carry_<field>`, warp structs over them)
         self.robot_state = self._struct(K_state.RobotState, "robot", {
             "lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
-            "foot_vel": (2, 3), "foot_contact": (2,), "foot_height": (2,), "air_time": (2,), "contact_time": (2,),
-            "swing_reached": (2,), "knee_pos": (2, 3), "grasp_pos": (2, 3), "grasp_quat": (2, 4)})  # fmt: skip
+            "foot_vel": (2, 3), "foot_contact": (2,), "foot_clearance": (2,), "foot_height": (2,), "air_time": (2,),
+            "contact_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3), "grasp_pos": (2, 3),
+            "grasp_quat": (2, 4)})  # fmt: skip
         self.carry_state = self._struct(K_state.CarryState, "carry", {
             "robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
             "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)})  # fmt: skip
@@ -268,7 +299,7 @@ class ColaEnv:
         for k in ("ee_target", "ee_goal"):
             self.wv[k] = wp.from_torch(getattr(self, "t_" + k), dtype=wp.transform)
         self.wv["grasp_default"] = wp.from_torch(self.t_grasp_default, dtype=wp.vec3)
-        for k in ("nominal_friction", "nominal_inertia", "nominal_ipos"):
+        for k in ("nominal_friction", "nominal_inertia", "nominal_ipos", "sole_points"):
             self.wv[k] = wp.from_torch(getattr(self, "t_" + k), dtype=wp.vec3)
         self.wv["grasp_quat_default"] = wp.from_torch(self.t_grasp_quat_default, dtype=wp.quat)
         self.wv["applied_vel"] = wp.array(ptr=self.t_applied.data_ptr(), dtype=wp.vec2, shape=(n,),
@@ -394,8 +425,9 @@ class ColaEnv:
         n, tc = self.num_envs, cfg.terminations
         wp.launch(K_state.derive_state, n, inputs=[
             d.qpos, d.qvel, d.xpos, d.xquat, d.xipos, d.site_xpos, self.sites, self.hand_bodies, self.knee_bodies,
-            self.obj_body, self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"],
-            self.robot_state, self.carry_state])  # fmt: skip
+            wp.vec2i(*self.foot_bodies), v["sole_points"], v["sole_radius"], self.obj_body, self.support_qvel,
+            cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"], self.robot_state,
+            self.carry_state])  # fmt: skip
         if tc.body_contact:
             wp.launch(K_term.flag_grounded_bodies, n, inputs=[
                 d.geom_xpos, d.geom_xmat, v["body_geoms"], v["body_geom_radius"], v["body_geom_half_length"],
