@@ -57,7 +57,7 @@ def check_terminations(
     steps = step_count[w] + 1
     step_count[w] = steps
     fell = robot.height[w] < min_height or -robot.gravity_b[w][2] < min_up or body_contact[w] != 0
-    body_contact[w] = 0  # consumed: the contact kernel sets it again next step
+    body_contact[w] = 0  # consumed: the fall check sets it again next step
     lost = False
     if has_object != 0:
         up = wp.quat_rotate(carry.quat[w], wp.vec3(0.0, 0.0, 1.0))
