@@ -288,18 +288,21 @@ def test_sole_colliders_bound_the_foot_capsules():
         np.testing.assert_allclose(corners[:, 2] - r, box.pos[2] - box.size[2], atol=1e-9)
 
 
-def _upright(scene) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    """The scene with the pelvis free to move only up and down, the joints at the keyframe and their PD holding it."""
+def _upright(scene, xy: tuple[float, float] = (0.0, 0.0)) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The scene with the pelvis over xy free to move only up and down (feet at the keyframe's height above the
+    ground there, plus 5 cm on a tiled terrain), the joints at the keyframe and their PD holding it."""
     spec = mujoco.MjSpec.from_string(scene.xml)
     for key in list(spec.keys):
         spec.delete(key)
     pelvis = spec.body("pelvis")
     spec.delete(pelvis.joints[0])
+    pelvis.pos = [xy[0], xy[1], pelvis.pos[2]]
     pelvis.add_joint(name="lift", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
     m = spec.compile()
     d = mujoco.MjData(m)
     key = scene.model.key_qpos[0]
-    d.qpos[0], d.qpos[1:] = key[2] - pelvis.pos[2], key[7:]
+    ground = float(scene.grid.height_at(*xy)) + 0.05 if scene.grid is not None and any(xy) else 0.0
+    d.qpos[0], d.qpos[1:] = key[2] - pelvis.pos[2] + ground, key[7:]
     d.ctrl[:] = scene.model.key_ctrl[0]
     return m, d
 
@@ -323,6 +326,21 @@ def test_standing_height_is_the_same_on_every_foot_and_ground():
         mjw.step(mw, dw)
     assert dw.qpos.numpy()[0, 0] == pytest.approx(settled["spheres", "tiles"], abs=0.001)
     assert dw.nacon.numpy()[0] >= 8  # at least one per sphere
+
+
+@pytest.mark.parametrize("terrain", ["rough", "waves", "pyramid"])
+def test_mjwarp_stands_where_native_mujoco_does_on_uneven_tiles(terrain):
+    """The upright G1 lowered onto the hardest tile of each uneven type, 2 m off the platform (on the slope, the
+    bumps, the waves): after 1 s MJWarp's heightfield collider holds the sphere feet where native MuJoCo does."""
+    scene = build_scene(SceneConfig(object=None, terrain=terrain, terrain_levels=3))
+    xy = tuple(scene.grid.tile_center(scene.grid.levels - 1, 0) + np.array([2.0, 1.3]))
+    m, d = _upright(scene, xy)
+    mw, dw = mjw.put_model(m), mjw.put_data(m, d, nconmax=64, njmax=256)
+    for _ in range(int(1.0 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        mjw.step(mw, dw)
+    assert d.ncon > 0 and dw.nacon.numpy()[0] > 0
+    assert dw.qpos.numpy()[0, 0] == pytest.approx(d.qpos[0], abs=0.002)
 
 
 def test_unknown_object_and_terrain():
