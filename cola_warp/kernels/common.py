@@ -62,11 +62,12 @@ class Ground:
 
 
 @wp.func
-def ground_height(g: Ground, x: float, y: float) -> float:
-    """Ground height at (x, y); on a heightfield as MuJoCo has it: each cell two triangles split along the
-    diagonal from sample (r, c) to (r + 1, c + 1)."""
+def ground_plane(g: Ground, x: float, y: float) -> wp.vec3:
+    """(h, dh/dx, dh/dy) of the ground at (x, y): the ramp's, or on a heightfield as MuJoCo has it, that of the
+    triangle under (x, y) (each cell two triangles split along the diagonal from sample (r, c) to (r + 1, c + 1))."""
     if g.tiled == 0:
-        return wp.max(0.0, (x - g.slope_start) * g.slope_tan)
+        up = x > g.slope_start
+        return wp.vec3(wp.max(0.0, (x - g.slope_start) * g.slope_tan), wp.where(up, g.slope_tan, 0.0), 0.0)
     u = (x - g.origin[0]) / g.resolution
     v = (y - g.origin[1]) / g.resolution
     c0 = wp.clamp(int(wp.floor(u)), 0, g.heights.shape[1] - 2)
@@ -78,36 +79,24 @@ def ground_height(g: Ground, x: float, y: float) -> float:
     h01 = g.heights[r0 + 1, c0]
     h11 = g.heights[r0 + 1, c0 + 1]
     if fu >= fv:
-        return h00 + fu * (h10 - h00) + fv * (h11 - h10)
-    return h00 + fv * (h01 - h00) + fu * (h11 - h01)
+        du, dv = h10 - h00, h11 - h10
+    else:
+        du, dv = h11 - h01, h01 - h00
+    return wp.vec3(h00 + fu * du + fv * dv, du / g.resolution, dv / g.resolution)
 
 
 @wp.func
-def ground_gradient(g: Ground, x: float, y: float) -> wp.vec2:
-    """(dh/dx, dh/dy) of the ground at (x, y): the ramp's, or that of the heightfield triangle under (x, y)."""
-    if g.tiled == 0:
-        return wp.vec2(wp.where(x > g.slope_start, g.slope_tan, 0.0), 0.0)
-    u = (x - g.origin[0]) / g.resolution
-    v = (y - g.origin[1]) / g.resolution
-    c0 = wp.clamp(int(wp.floor(u)), 0, g.heights.shape[1] - 2)
-    r0 = wp.clamp(int(wp.floor(v)), 0, g.heights.shape[0] - 2)
-    fu = wp.clamp(u - float(c0), 0.0, 1.0)
-    fv = wp.clamp(v - float(r0), 0.0, 1.0)
-    h00 = g.heights[r0, c0]
-    h10 = g.heights[r0, c0 + 1]
-    h01 = g.heights[r0 + 1, c0]
-    h11 = g.heights[r0 + 1, c0 + 1]
-    if fu >= fv:
-        return wp.vec2(h10 - h00, h11 - h10) / g.resolution
-    return wp.vec2(h11 - h01, h01 - h00) / g.resolution
+def ground_height(g: Ground, x: float, y: float) -> float:
+    """Ground height at (x, y) (see `ground_plane`)."""
+    return ground_plane(g, x, y)[0]
 
 
 @wp.func
 def height_above_ground(g: Ground, p: wp.vec3) -> float:
     """Distance of p from the plane of the ground under it (along that plane's normal), m: exact for a point over
     a plane, the ramp or the heightfield triangle it is over."""
-    slope = ground_gradient(g, p[0], p[1])
-    return (p[2] - ground_height(g, p[0], p[1])) / wp.sqrt(1.0 + wp.dot(slope, slope))
+    plane = ground_plane(g, p[0], p[1])
+    return (p[2] - plane[0]) / wp.sqrt(1.0 + plane[1] * plane[1] + plane[2] * plane[2])
 
 
 @wp.func
