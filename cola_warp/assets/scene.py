@@ -148,18 +148,32 @@ def _robot_spec(cfg: SceneConfig) -> mujoco.MjSpec:
     return spec
 
 
-def _sole_box(model: mujoco.MjModel, foot: int) -> tuple[np.ndarray, np.ndarray]:
-    """(centre, half-size) in the foot body's frame of the box bounding the foot's capsules (they lie along x)."""
-    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    for g in np.flatnonzero(model.geom_bodyid == foot):
-        if model.geom_type[g] != mujoco.mjtGeom.mjGEOM_CAPSULE or model.geom_contype[g] == 0:
-            continue
+def collider_spheres(model: mujoco.MjModel, body: int) -> tuple[np.ndarray, np.ndarray]:
+    """A body's colliding geoms as spheres in its frame: (K, 3) centres and (K,) radii (a sphere itself, a
+    capsule's two end spheres, a box's eight corners with radius 0)."""
+    points, radii = [], []
+    for g in np.flatnonzero((model.geom_bodyid == body) & (model.geom_contype != 0)):
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, model.geom_quat[g])
-        radius, half = model.geom_size[g, :2]
-        for end in (-1.0, 1.0):
-            p = model.geom_pos[g] + end * half * rot.reshape(3, 3)[:, 2]
-            lo, hi = np.minimum(lo, p - radius), np.maximum(hi, p + radius)
+        size, kind = model.geom_size[g], model.geom_type[g]
+        if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+            local, r = np.zeros((1, 3)), size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            local, r = np.outer([-1.0, 1.0], [0.0, 0.0, size[1]]), size[0]
+        elif kind == mujoco.mjtGeom.mjGEOM_BOX:
+            local, r = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * size, 0.0
+        else:
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+            raise ValueError(f"geom {name} is not a sphere, capsule or box")
+        points += list(model.geom_pos[g] + local @ rot.reshape(3, 3).T)
+        radii += [r] * len(local)
+    return np.array(points).reshape(-1, 3), np.array(radii)
+
+
+def _sole_box(model: mujoco.MjModel, foot: int) -> tuple[np.ndarray, np.ndarray]:
+    """(centre, half-size) in the foot body's frame of the box bounding the foot's colliders (the capsules)."""
+    points, radii = collider_spheres(model, foot)
+    lo, hi = (points - radii[:, None]).min(0), (points + radii[:, None]).max(0)
     return (lo + hi) / 2, (hi - lo) / 2
 
 

@@ -15,7 +15,15 @@ import torch
 import warp as wp
 from tensordict import TensorDict
 
-from cola_warp.assets.scene import FOOT_BODIES, GRASP_SITES, OBJECT_JOINTS, PALM_BODIES, Scene, build_scene
+from cola_warp.assets.scene import (
+    FOOT_BODIES,
+    GRASP_SITES,
+    OBJECT_JOINTS,
+    PALM_BODIES,
+    Scene,
+    build_scene,
+    collider_spheres,
+)
 from cola_warp.kernels import actions as K_act
 from cola_warp.kernels import commands as K_cmd
 from cola_warp.kernels import common as K_common
@@ -64,31 +72,11 @@ def _sphere_or_capsule_sizes(model: mujoco.MjModel, geoms: np.ndarray) -> tuple[
 
 
 def _sole_points(model: mujoco.MjModel, bodies: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    """Each foot's colliders as spheres in its body's frame: (2, K, 3) centres and (2, K) radii (a sphere itself, a
-    capsule's two end spheres, a box's eight corners with radius 0)."""
-    points, radii = [], []
-    for body in bodies:
-        pts, rad = [], []
-        for g in np.flatnonzero((model.geom_bodyid == body) & (model.geom_contype != 0)):
-            rot = np.zeros(9)
-            mujoco.mju_quat2Mat(rot, model.geom_quat[g])
-            rot, size, kind = rot.reshape(3, 3), model.geom_size[g], model.geom_type[g]
-            if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-                local, r = np.zeros((1, 3)), size[0]
-            elif kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
-                local, r = np.outer([-1.0, 1.0], [0.0, 0.0, size[1]]), size[0]
-            elif kind == mujoco.mjtGeom.mjGEOM_BOX:
-                local, r = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * size, 0.0
-            else:
-                raise ValueError(f"foot geom {mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g))} is not a "
-                                 "sphere, capsule or box")  # fmt: skip
-            pts += list(model.geom_pos[g] + local @ rot.T)
-            rad += [r] * len(local)
-        points.append(pts)
-        radii.append(rad)
-    if len({len(p) for p in points}) != 1 or not points[0]:
-        raise ValueError(f"the feet have {[len(p) for p in points]} collider points; both need the same, at least one")
-    return np.array(points), np.array(radii)
+    """Each foot's colliders as spheres in its body's frame: (2, K, 3) centres and (2, K) radii."""
+    feet = [collider_spheres(model, b) for b in bodies]
+    if len({len(r) for _, r in feet}) != 1 or not len(feet[0][1]):
+        raise ValueError(f"the feet have {[len(r) for _, r in feet]} collider points; both need the same, at least one")
+    return np.stack([p for p, _ in feet]), np.stack([r for _, r in feet])
 
 
 class ColaEnv:
