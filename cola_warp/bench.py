@@ -22,6 +22,7 @@ from cola_warp.assets.scene import FOOT_COLLIDERS, SceneConfig, build_scene
 from cola_warp.cli import OneLineParser
 from cola_warp.tasks import ColaEnv, carry_config, wbc_config
 from cola_warp.tasks.config import RandomizationConfig
+from cola_warp.viz.policy import Policy, load_policy
 from cola_warp.world import World, WorldConfig
 
 
@@ -58,47 +59,75 @@ def time_physics(scene: SceneConfig, num_worlds: int, device: str, steps: int, b
     return rate, _worst_solver_iterations(world.step, world.data)
 
 
-def time_env(env: ColaEnv, steps: int) -> tuple[float, float]:
-    """(env-steps/s, worst solver iterations) of the captured env step with zero actions."""
-    actions = torch.zeros(env.num_envs, 29, device=env.torch_device)
-    for _ in range(5):
-        env.step(actions)
-    rate = env.num_envs * steps / _timed(lambda: env.step(actions), steps, env.device)
-    return rate, _worst_solver_iterations(lambda: env.step(actions), env.world.data)
+def _stepped(env: ColaEnv, steps: int, policy: Policy | None) -> float:
+    """Seconds of `steps` env steps: zero actions in one timed batch, or `policy`'s actions computed before each
+    step, outside the timed part, so that both ways time the env step alone."""
+    if policy is None:
+        actions = torch.zeros(env.num_envs, 29, device=env.torch_device)
+        return _timed(lambda: env.step(actions), steps, env.device)
+    seconds = 0.0
+    for _ in range(steps):
+        actions = policy(env.obs)
+        seconds += _timed(lambda a=actions: env.step(a), 1, env.device)
+    return seconds
 
 
-def time_same_states(env: ColaEnv, steps: int, repeats: int = 4) -> tuple[float, float]:
-    """(env-steps/s, physics world-steps/s) from the same env states, zero actions.
+def time_env(env: ColaEnv, steps: int, policy: Policy | None = None) -> tuple[float, float]:
+    """(env-steps/s, worst solver iterations) of the captured env step, zero actions or `policy`'s."""
+    _stepped(env, 5, policy)
+    rate = env.num_envs * steps / _stepped(env, steps, policy)
+    return rate, _worst_solver_iterations(lambda: _stepped(env, 1, policy), env.world.data)
+
+
+def time_same_states(env: ColaEnv, steps: int, repeats: int = 4, policy: Policy | None = None
+                     ) -> tuple[float, float]:  # fmt: skip
+    """(env-steps/s, physics world-steps/s) from the same env states, zero actions or `policy`'s.
 
     MJWarp's solver iterates until every world has converged, so a physics step costs what the worlds are
     doing: robots lying still are cheap, robots being steadied and reset are not. Here the physics-only
     graph (the support wrench and `decimation` physics steps, no task kernels) and the full env step both
     start from the same snapshot of a running env, `repeats` times from successive states, so their
     ratio is the cost of the task kernels alone."""
-    actions = torch.zeros(env.num_envs, 29, device=env.torch_device)
     world, device = env.world, env.device
     physics = world.capture(world.physics)
     t_env = t_phys = 0.0
     for _ in range(repeats):
-        for _ in range(steps):
-            env.step(actions)
+        _stepped(env, steps, policy)
         saved = env.snapshot()
         t_phys += _timed(lambda: world.replay(physics, world.physics), steps, device)
         env.restore(saved)
-        t_env += _timed(lambda: env.step(actions), steps, device)
+        t_env += _stepped(env, steps, policy)
     n = env.num_envs * steps * repeats
     return n / t_env, n * world.decimation / t_phys
 
 
-def _env(scene: SceneConfig, num_worlds: int, device: str, randomized: bool = True, buffers: dict | None = None
-         ) -> ColaEnv:  # fmt: skip
+def kernel_times(env: ColaEnv, steps: int, policy: Policy | None = None, top: int = 14) -> dict[str, float]:
+    """GPU milliseconds per env step of the `top` costliest kernels (and the rest, and the total), from CUDA
+    activity timing of `steps` uncaptured steps of an env built with `capture=False`."""
+    if not env.device.startswith("cuda") or env.cfg.capture:
+        raise ValueError("kernel timing needs a CUDA env built with capture=False")
+    _stepped(env, 2, policy)
+    with wp.ScopedTimer("env step", print=False, cuda_filter=wp.TIMING_KERNEL, synchronize=True) as timer:
+        _stepped(env, steps, policy)
+    totals: dict[str, float] = {}
+    for r in timer.timing_results:
+        totals[r.name] = totals.get(r.name, 0.0) + r.elapsed / steps
+    ranked = sorted(totals.items(), key=lambda kv: -kv[1])
+    out = dict(ranked[:top])
+    out["(other kernels)"] = sum(ms for _, ms in ranked[top:])
+    out["(all kernels)"] = sum(totals.values())
+    return out
+
+
+def _env(scene: SceneConfig, num_worlds: int, device: str, randomized: bool = True, buffers: dict | None = None,
+         capture: bool = True) -> ColaEnv:  # fmt: skip
     """The bench's env (one per scene, shared by the env measurements), as trained (domain randomization on) or
     with nominal physics, stepped twice so that both alternating step graphs are captured before timing."""
     common = dict(num_envs=num_worlds, device=device, **(buffers or {}))
     cfg = replace(carry_config(scene.object, **common) if scene.object else wbc_config(**common), scene=scene)
     if not randomized:
         cfg = replace(cfg, randomization=RandomizationConfig.off())
-    env = ColaEnv(cfg)
+    env = ColaEnv(replace(cfg, capture=capture))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
     env.step(torch.zeros(num_worlds, 29, device=env.torch_device))
     return env
@@ -171,7 +200,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--fuzz-steps", type=int, default=None,
                    help="env steps per fuzzed env (default: 10^7 world-steps on CUDA, 200 steps on CPU)")  # fmt: skip
     p.add_argument("--terrain", default="flat", help="ground of every scene (flat, tiles, pyramid, rough, waves)")
-    p.add_argument("--foot-colliders", nargs="+", default=["box"], choices=FOOT_COLLIDERS,
+    p.add_argument("--foot-colliders", nargs="+", default=[SceneConfig().foot_collider], choices=FOOT_COLLIDERS,
                    help="foot collision geometry; several: each scene once per collider")  # fmt: skip
     p.add_argument("--compare-randomization", action="store_true",
                    help="also time each scene with nominal physics on flat ground (and, off flat ground, randomized on "
@@ -180,7 +209,19 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--njmax", type=int, default=None, help="constraint rows per world (default: sized from the scene)")
     p.add_argument("--compare-object-collision", action="store_true",
                    help="also time each carry scene with the object colliding with the floor only")  # fmt: skip
+    p.add_argument("--policy", default=None,
+                   help="a stage-1 checkpoint (.pt or .onnx) whose actions drive the env (only with --objects none); "
+                        "default: zero actions")  # fmt: skip
+    p.add_argument(
+        "--kernels",
+        action="store_true",
+        help="also time every kernel of the env step on the GPU (uncaptured; CUDA only)",
+    )
     args = p.parse_args(argv)
+    if args.policy is not None and args.objects != ["none"]:
+        p.error("--policy drives the stage-1 env: pass --objects none with it")
+    if args.kernels and not args.device.startswith("cuda"):
+        p.error("--kernels times kernels with CUDA activity timing: pass --device cuda with it")
     for name in ("nconmax", "njmax"):
         if getattr(args, name) is not None and getattr(args, name) < 1:
             p.error(f"--{name} must be at least 1, got {getattr(args, name)}")
@@ -197,10 +238,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
             row = {"scene": name, "worlds": n, "physics_steps_per_s": phys, "physics_solver_iterations": phys_iters}
             needs_env = not args.physics_only or args.breakdown
             env = _env(scene, n, args.device, randomized, args.buffers) if needs_env else None
+            policy = _policy(args.policy, env) if env is not None else None
             if not args.physics_only:
-                rate, env_iters = time_env(env, steps)
+                rate, env_iters = time_env(env, steps, policy)
                 row.update(env_steps_per_s=rate, ratio=rate * decimation / phys, env_solver_iterations=env_iters)
-                env_same, phys_same = time_same_states(env, max(steps // 4, 5))
+                env_same, phys_same = time_same_states(env, max(steps // 4, 5), policy=policy)
                 row.update(
                     same_state_env_steps_per_s=env_same,
                     same_state_physics_steps_per_s=phys_same,
@@ -208,6 +250,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 )
             if args.breakdown:
                 row["breakdown_ms"] = time_breakdown(env, steps)
+            if args.kernels:
+                uncaptured = _env(scene, n, args.device, randomized, args.buffers, capture=False)
+                row["kernel_ms"] = kernel_times(uncaptured, max(steps // 10, 5), _policy(args.policy, uncaptured))
             rows.append(row)
             if not args.json:
                 extra = ""
@@ -222,9 +267,16 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 print(f"{'':>19}worst-world solver iterations per physics step: {iters}", flush=True)
                 for stage, ms in row.get("breakdown_ms", {}).items():
                     print(f"{'':>19}{stage:<62} {ms:8.3f} ms", flush=True)
+                for kernel, ms in row.get("kernel_ms", {}).items():
+                    print(f"{'':>19}{kernel[:62]:<62} {ms:8.3f} ms per env step", flush=True)
     if args.json:
         print(json.dumps(rows, indent=1))
     return rows
+
+
+def _policy(path: str | None, env: ColaEnv) -> Policy | None:
+    """The checkpoint's deterministic actor on `env`, or None (zero actions)."""
+    return None if path is None else load_policy(path, env, "wbc")[0]
 
 
 def _bench_scenes(args) -> list[tuple[str, SceneConfig, bool]]:

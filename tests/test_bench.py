@@ -1,6 +1,11 @@
 """The bench runs on CPU and reports every column it promises (no timing assertions)."""
 
+from pathlib import Path
+
 from cola_warp import bench
+
+WBC = str(Path(__file__).resolve().parent.parent / "checkpoints" / "wbc" / "latest.pt")
+"""The committed stage-1 training state."""
 
 
 def test_bench_rows(capsys):
@@ -33,3 +38,33 @@ def test_bench_compares_randomization_terrain_and_feet():
     names = [f"{name}{kind}/{feet}" for name, feet in pairs for kind in ("", "/flat", "/nominal")]
     assert [r["scene"] for r in rows] == names
     assert all(r["env_steps_per_s"] > 0 for r in rows)
+
+
+def test_bench_drives_the_env_with_a_policy(tmp_path):
+    """A stage-1 checkpoint's actions drive the timed steps, and they reach the robot: its joints move other than
+    under zero actions."""
+    from cola_warp.tasks import ColaEnv, wbc_config
+    from cola_warp.viz.policy import load_policy
+
+    env = ColaEnv(wbc_config(num_envs=2))
+    policy, _ = load_policy(WBC, env, "wbc")
+    start = env.snapshot()
+    bench._stepped(env, 3, policy)
+    driven = env.world.data.qpos.numpy().copy()
+    env.restore(start)
+    bench._stepped(env, 3, None)
+    assert abs(driven - env.world.data.qpos.numpy()).max() > 1e-3
+    rows = bench.main(["--num-worlds", "2", "--objects", "none", "--steps", "2", "--policy", WBC])
+    assert rows[0]["env_steps_per_s"] > 0
+
+
+def test_bench_refuses_a_policy_for_carry_scenes_and_kernel_timing_on_cpu(capsys):
+    for argv in (["--objects", "box", "--policy", WBC], ["--kernels"]):
+        try:
+            bench.main(argv)
+        except SystemExit as stop:
+            assert stop.code == 2
+        else:
+            raise AssertionError(f"{argv} was accepted")
+    err = capsys.readouterr().err
+    assert "--objects none" in err and "--device cuda" in err
