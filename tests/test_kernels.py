@@ -318,7 +318,7 @@ def test_flag_grounded_bodies():
     radius, half = np.array([0.05, 0.03, 0.07], np.float32), np.array([0.0, 0.1, 0.15], np.float32)
     for start, tan in ((0.0, 0.0), (-0.2, 0.3)):
         flags = wp.zeros(n, dtype=wp.int32, device=DEV)
-        wp.launch(K_term.flag_grounded_bodies, n, inputs=[wp.array(pos, dtype=wp.vec3, device=DEV),
+        wp.launch(K_term.flag_grounded_bodies, (n, len(geoms)), inputs=[wp.array(pos, dtype=wp.vec3, device=DEV),
                   wp.array(mats, dtype=wp.mat33, device=DEV), arr(geoms, int), arr(radius), arr(half),
                   _ramp(start, tan)], outputs=[flags], device=DEV)  # fmt: skip
         want = np.zeros(n, np.int32)

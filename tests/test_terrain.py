@@ -186,7 +186,7 @@ def test_fall_check_agrees_with_native_contacts(tiles):
     xpos, xmat, touching = np.array(xpos), np.array(xmat), np.array(touching)
     n = len(xpos)
     flags = wp.zeros(n, dtype=wp.int32, device=DEV)
-    wp.launch(K_term.flag_grounded_bodies, n, inputs=[
+    wp.launch(K_term.flag_grounded_bodies, (n, len(body)), inputs=[
         wp.array(xpos.astype(np.float32), dtype=wp.vec3, device=DEV),
         wp.array(xmat.astype(np.float32), dtype=wp.mat33, device=DEV), wp.array(body, dtype=int, device=DEV),
         wp.array(env.body_geom_radius.astype(np.float32), dtype=float, device=DEV),

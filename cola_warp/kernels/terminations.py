@@ -22,15 +22,15 @@ def flag_grounded_bodies(
     """flags[w] = 1 where one of `geoms` (the robot's, but the feet; spheres with half_length 0, capsules along
     their z axis) reaches the ground: the sphere at either end or the middle of a capsule meets the plane of the
     ground under its centre (exact on a plane and on a ramp or heightfield triangle it lies on). The heightfield does
-    not collide with these geoms, so this is how a fall on it is seen; the same rule serves every terrain."""
-    w = wp.tid()
-    for i in range(geoms.shape[0]):
-        g = geoms[i]
-        m = geom_xmat[w, g]
-        axis = wp.vec3(m[0, 2], m[1, 2], m[2, 2]) * half_length[i]
-        for k in range(3):
-            if height_above_ground(ground, geom_xpos[w, g] + axis * float(k - 1)) <= radius[i]:
-                flags[w] = 1
+    not collide with these geoms, so this is how a fall on it is seen; the same rule serves every terrain. One thread
+    per (world, geom): threads of one world only ever write 1 to its flag."""
+    w, i = wp.tid()
+    g = geoms[i]
+    m = geom_xmat[w, g]
+    axis = wp.vec3(m[0, 2], m[1, 2], m[2, 2]) * half_length[i]
+    for k in range(3):
+        if height_above_ground(ground, geom_xpos[w, g] + axis * float(k - 1)) <= radius[i]:
+            flags[w] = 1
 
 
 @wp.kernel

@@ -417,7 +417,7 @@ class ColaEnv:
             cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"], self.robot_state,
             self.carry_state])  # fmt: skip
         if tc.body_contact:
-            wp.launch(K_term.flag_grounded_bodies, n, inputs=[
+            wp.launch(K_term.flag_grounded_bodies, (n, len(self.body_geoms)), inputs=[
                 d.geom_xpos, d.geom_xmat, v["body_geoms"], v["body_geom_radius"], v["body_geom_half_length"],
                 self.ground], outputs=[v["body_contact"]])  # fmt: skip
         wp.launch(K_term.check_terminations, n, inputs=[
