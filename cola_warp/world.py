@@ -92,15 +92,41 @@ def _ground_contacts(mjm: mujoco.MjModel, g: int, grounds: np.ndarray) -> int:
     return total
 
 
+def planes_under_terrain(mjm: mujoco.MjModel, grounds: np.ndarray) -> np.ndarray:
+    """The ground planes lying below the lowest point of every heightfield's surface (the floor under the tiles). A
+    geom meeting the heightfield cannot reach them, and one that does not meet it reaches them only by falling
+    through the terrain, which the env's fall check ends the episode for before."""
+    fields = [g for g in grounds if mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_HFIELD]
+    if not fields:
+        return np.zeros(0, dtype=int)
+    lowest = min(_hfield_lowest_point(mjm, int(g)) for g in fields)
+    planes = [g for g in grounds if mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+    return np.array([g for g in planes if mjm.geom_pos[g, 2] < lowest and _level(mjm.geom_quat[g])], dtype=int)
+
+
+def _level(quat: np.ndarray) -> bool:
+    """Whether a plane of this orientation faces straight up."""
+    return bool(abs(quat[0]) > 1.0 - 1e-6)
+
+
+def _hfield_lowest_point(mjm: mujoco.MjModel, g: int) -> float:
+    """World height of the lowest sample of heightfield geom g's surface (an unrotated heightfield)."""
+    h = int(mjm.geom_dataid[g])
+    start, count = int(mjm.hfield_adr[h]), int(mjm.hfield_nrow[h] * mjm.hfield_ncol[h])
+    return float(mjm.geom_pos[g, 2] + mjm.hfield_data[start : start + count].min() * mjm.hfield_size[h, 2])
+
+
 def buffer_sizes(mjm: mujoco.MjModel) -> tuple[int, int]:
     """(nconmax, njmax) for one world of a scene: room for every colliding geom lying on every ground it meets at
-    once (the most contacts a plane makes with its type; four on a heightfield, eight box on box) plus four contacts
-    per geom of a body tree other than the robot's (an object pressed against the robot), and for the constraint
-    rows of all those contacts (pyramidal cones: 2 (condim - 1) rows each; elliptic: condim) on top of
-    `constraint_rows_without_contacts`."""
+    once (the most contacts a plane makes with its type; four on a heightfield, eight box on box; a plane under the
+    terrain is not counted, see `planes_under_terrain`) plus four contacts per geom of a body tree other than the
+    robot's (an object pressed against the robot), and for the constraint rows of all those contacts (pyramidal
+    cones: 2 (condim - 1) rows each; elliptic: condim) on top of `constraint_rows_without_contacts`. MJWarp runs
+    its solver kernels over njmax rows of every world, so rows no world can fill cost time at every iteration."""
     collides = (mjm.geom_contype != 0) | (mjm.geom_conaffinity != 0)
     static = mjm.body_weldid[mjm.geom_bodyid] == 0
     grounds, solids = np.flatnonzero(collides & static), np.flatnonzero(collides & ~static)
+    grounds = np.setdiff1d(grounds, planes_under_terrain(mjm, grounds))
     root_of = mjm.body_rootid[mjm.geom_bodyid]
     robot_root = int(mjm.body_rootid[1]) if mjm.nbody > 1 else 0
     object_geoms = int((collides & (root_of != 0) & (root_of != robot_root)).sum())

@@ -203,3 +203,28 @@ def test_fall_check_agrees_with_native_contacts(tiles):
     assert touching.any() and (~touching).any()
     np.testing.assert_array_equal(flags.numpy().astype(bool)[sure], touching[sure])
     assert sure.mean() > 0.9
+
+
+@pytest.mark.parametrize("stage", ["wbc", "teacher"])
+def test_buffers_hold_robots_collapsing_on_every_tile(stage):
+    """The buffers leave out the floor under the terrain (`world.planes_under_terrain`): limp robots (zero actions,
+    training randomization) collapsing on tiles of every level fall, are reset by the fall check before anything
+    reaches that floor, and never overflow a contact or constraint buffer."""
+    levels, n = 4, 8
+    cfg = stage_config(stage, terrain="tiles", num_envs=n)
+    cfg = dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, terrain_levels=levels))
+    env = ColaEnv(cfg)
+    env.t_level.copy_(torch.arange(n, dtype=torch.int32) % levels)
+    env.reset()
+    floor = env.scene.model.geom("floor").id
+    falls = overflows = peak_rows = 0
+    for _ in range(100):
+        env.step(torch.zeros(n, 29))
+        d = env.world.data
+        falls += int(env.t_failures[:, 0].sum())
+        overflows += int(env.t_failures[:, 3].sum())
+        peak_rows = max(peak_rows, int(d.nefc.numpy().max()))
+        geoms = d.contact.geom.numpy()[: int(d.nacon.numpy()[0])]
+        assert not ((geoms == floor).sum(axis=1) == 1).any()  # (0, 0): a slot MJWarp counted but left unwritten
+    assert falls > 0 and overflows == 0
+    assert 0 < peak_rows < env.world.njmax
