@@ -209,7 +209,9 @@ class World:
         self.nconmax, self.njmax = cfg.nconmax or scene_nconmax, cfg.njmax or scene_njmax
         mjd = mujoco.MjData(self.mjm)
         mujoco.mj_resetDataKeyframe(self.mjm, mjd, 0)
-        mujoco.mj_forward(self.mjm, mjd)
+        # poses without native contacts: those would be copied into MJWarp's buffers, which are sized for MJWarp's
+        # collider (four contacts a heightfield pair, where native MuJoCo makes up to 50); reset() recomputes all
+        mujoco.mj_kinematics(self.mjm, mjd)
         self.batched = tuple(dict.fromkeys((*(BATCHED_FIELDS if scene.has_object else ()), *cfg.batched_fields)))
         """Model fields with one row per world."""
         batch = dict.fromkeys(self.batched, n)
