@@ -3,12 +3,21 @@
 from unittest import mock
 
 import mujoco
+import numpy as np
 import pytest
 import torch
 import warp as wp
 
 from cola_warp.assets.scene import SceneConfig, build_scene
-from cola_warp.world import World, WorldConfig, buffer_sizes, check_device, constraint_rows_without_contacts
+from cola_warp.world import (
+    HFIELD_CONTACTS,
+    World,
+    WorldConfig,
+    buffer_sizes,
+    check_device,
+    constraint_rows_without_contacts,
+    planes_under_terrain,
+)
 
 
 @pytest.fixture(scope="module")
@@ -172,3 +181,17 @@ def test_buffer_sizes_hold_a_fallen_robot(obj):
     assert 0 < most_con < nconmax and 0 < most_efc < njmax
     per_contact = 2 * (int(m.geom_condim.max()) - 1)
     assert njmax == per_contact * nconmax + constraint_rows_without_contacts(m)
+
+
+def test_only_the_floor_under_the_tiles_is_left_out_of_the_buffers():
+    """The floor under the heightfield (below its lowest sample) is left out; a floor level with the ground, or one
+    under a ramp, is counted; the G1 alone on the tiles keeps four contacts per sole sphere on the heightfield."""
+    for terrain, left_out in (("flat", []), ("slope", []), ("tiles", ["floor"]), ("rough", ["floor"])):
+        m = build_scene(SceneConfig(object=None, terrain=terrain)).model
+        grounds = np.flatnonzero(m.body_weldid[m.geom_bodyid] == 0)
+        assert [m.geom(int(g)).name for g in planes_under_terrain(m, grounds)] == left_out
+    m = build_scene(SceneConfig(object=None, terrain="tiles")).model
+    soles = sum(1 for g in range(m.ngeom) if "sole" in m.geom(g).name)
+    nconmax, njmax = buffer_sizes(m)
+    assert nconmax == HFIELD_CONTACTS * soles
+    assert njmax == 4 * nconmax + constraint_rows_without_contacts(m)
