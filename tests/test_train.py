@@ -41,6 +41,17 @@ def test_wbc_trains_on_the_tiled_terrain(tmp_path, capsys):
     assert all(0.0 <= r["terrain_level"] <= 9.0 for r in rows)
 
 
+def test_fixed_learning_rate_is_kept_and_logged(chain, tmp_path):
+    """--lr-schedule fixed trains at --learning-rate throughout; every progress row logs the rate (the adaptive
+    chain run's too, within rsl-rl's bounds)."""
+    run = tmp_path / "fixed"
+    assert main(["wbc", *COMMON, "--lr-schedule", "fixed", "--learning-rate", "3e-4", "--run-dir", str(run)]) == 0
+    rows = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
+    assert [r["learning_rate"] for r in rows] == pytest.approx([3e-4, 3e-4])
+    adaptive = [json.loads(line) for line in (chain["wbc"] / "progress.jsonl").read_text().splitlines()]
+    assert all(1e-5 <= r["learning_rate"] <= 1e-2 for r in adaptive)
+
+
 def test_resume_continues_iterations(chain, tmp_path):
     """--max-iterations is the run's total: resuming model_0 of a 2-iteration run does iteration 1 only, and the
     progress rows after the checkpoint are replaced, not repeated."""
@@ -296,6 +307,8 @@ def _bad_cases():
         ("train", ["wbc", "--history", "0"]),
         ("train", ["wbc", "--history", "-3"]),
         ("train", ["wbc", "--num-envs", "0"]),
+        ("train", ["wbc", "--learning-rate", "0"]),
+        ("train", ["wbc", "--learning-rate", "-1e-3"]),
         ("train", ["wbc", "--device", "tpu"]),
         ("train", ["wbc", "--mode", "sideways"]),
         ("train", ["teacher", "--object", "piano", "--base", "{wbc}"]),

@@ -13,7 +13,7 @@ import warp as wp
 
 from cola_warp.assets.scene import TERRAINS
 from cola_warp.cli import OneLineParser
-from cola_warp.train.stages import BASELINES, STAGES, TrainArgs
+from cola_warp.train.stages import BASELINES, LR_SCHEDULES, STAGES, TrainArgs
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -35,6 +35,13 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--resume", default=None, help="checkpoint of this stage to go on from")
         s.add_argument("--run-dir", default=None, help="default runs/<stage>")
         s.add_argument("--save-interval", type=int, default=50)
+        s.add_argument("--learning-rate", type=float, default=1e-3, help="PPO's initial (or fixed) rate")
+        s.add_argument(
+            "--lr-schedule",
+            choices=LR_SCHEDULES,
+            default="adaptive",
+            help="PPO: rsl-rl's KL-adaptive rate, or the fixed --learning-rate",
+        )
         s.add_argument("--torch-compile", default=None, help="rsl-rl torch_compile_mode")
         s.add_argument("--no-tf32", dest="tf32", action="store_false", help="full-precision float32 matmuls on CUDA")
         s.add_argument("--rrd-every", type=int, default=0, help="log world 0's rollout to an .rrd every N iterations")
@@ -81,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
         a = TrainArgs(stage=args.command, mode=args.mode, object=args.object, terrain=args.terrain,
                       num_envs=args.num_envs, device=args.device, max_iterations=args.max_iterations,
                       history=args.history, seed=args.seed, base=args.base, baseline=args.baseline,
-                      save_interval=args.save_interval, torch_compile=args.torch_compile, tf32=args.tf32)  # fmt: skip
+                      save_interval=args.save_interval, torch_compile=args.torch_compile, tf32=args.tf32,
+                      learning_rate=args.learning_rate, lr_schedule=args.lr_schedule)  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)

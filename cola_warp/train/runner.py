@@ -69,6 +69,7 @@ class _Checkpointing:
         eta = lg.tot_time / max(done, 1) * (total - it - 1)
         log = {k.split("/")[-1]: float(v) for k, v in self.vec.log.items()}
         log["action_std"] = float(kw["action_std"].detach().mean())
+        log["learning_rate"] = float(kw["learning_rate"])
         log["episode_length"] = statistics.mean(lg.lenbuffer) if len(lg.lenbuffer) else float("nan")
         track = "  ".join(f"{k}={log[k]:.3f}" for k in ("rew_track_lin_vel", "rew_obj_lin_vel", "metric_lin_vel_err",
                           "metric_ang_vel_err", "metric_height_err") if k in log)  # fmt: skip

@@ -6,6 +6,8 @@ from cola_warp.tasks.config import STAGES, TaskConfig, stage_config
 
 BASELINES = ("none", "vanilla_mlp", "explicit_goal", "transformer")
 """Teacher-stage baselines: vanilla_mlp, explicit_goal; student-stage baseline: transformer."""
+LR_SCHEDULES = ("adaptive", "fixed")
+"""PPO learning-rate schedules (rsl-rl's)."""
 HIDDEN = [512, 256, 128]
 
 
@@ -45,11 +47,19 @@ class TrainArgs:
     """On CUDA, float32 matmuls on the TF32 tensor cores (the MLPs need no full-precision products)."""
     teacher_model: str | None = None
     """Student stage: the teacher's model class, read from its checkpoint."""
+    learning_rate: float = 1e-3
+    """PPO's (initial) learning rate; distillation's learning rate."""
+    lr_schedule: str = "adaptive"
+    """PPO: "adaptive" (rsl-rl's KL-driven rate, desired KL 0.01) or "fixed" (`learning_rate` throughout)."""
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "max_iterations", "save_interval", "steps_per_env"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"learning-rate must be positive, got {self.learning_rate}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"unknown lr-schedule {self.lr_schedule!r}; choose one of {list(LR_SCHEDULES)}")
         if self.history is not None and self.history < 1:
             raise ValueError(f"history must be at least 1 frame, got {self.history}")
         if self.stage not in STAGES:
@@ -90,9 +100,9 @@ def runner_config(a: TrainArgs) -> dict:
     """The rsl-rl train_cfg dict of a stage."""
     critic = {"class_name": "rsl_rl.models.MLPModel", "hidden_dims": HIDDEN, "activation": "elu",
               "obs_normalization": True}  # fmt: skip
-    ppo = {"class_name": "rsl_rl.algorithms.PPO", "learning_rate": 1e-3, "num_learning_epochs": 5,
+    ppo = {"class_name": "rsl_rl.algorithms.PPO", "learning_rate": a.learning_rate, "num_learning_epochs": 5,
            "num_mini_batches": 4, "clip_param": 0.2, "gamma": 0.99, "lam": 0.95, "value_loss_coef": 1.0,
-           "entropy_coef": 0.005, "max_grad_norm": 1.0, "use_clipped_value_loss": True, "schedule": "adaptive",
+           "entropy_coef": 0.005, "max_grad_norm": 1.0, "use_clipped_value_loss": True, "schedule": a.lr_schedule,
            "desired_kl": 0.01}  # fmt: skip
     # check_for_nan off: the env resets and counts a diverged world itself and returns finite observations
     # and rewards (tested), so rsl-rl's per-step check would only add four host syncs per env step.
@@ -122,7 +132,7 @@ def runner_config(a: TrainArgs) -> dict:
             student["class_name"] = "cola_warp.train.models.TransformerStudentModel"
         teacher = _actor(HIDDEN) | {"class_name": a.teacher_class, "base_hidden_dims": HIDDEN}  # fmt: skip
         cfg.update(algorithm={"class_name": "rsl_rl.algorithms.Distillation", "num_learning_epochs": 2,
-                              "learning_rate": 1e-3, "gradient_length": 24, "max_grad_norm": 1.0,
+                              "learning_rate": a.learning_rate, "gradient_length": 24, "max_grad_norm": 1.0,
                               "loss_type": "mse"},
                    student=student, teacher=teacher,
                    obs_groups={"student": ["policy"], "teacher": ["teacher_policy", "teacher_privileged"]})  # fmt: skip
