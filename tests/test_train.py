@@ -104,6 +104,34 @@ def test_kill_and_resume(tmp_path):
     assert rows == list(range(1, killed_at + 5))
 
 
+def test_slim_resume_does_not_jump_the_policy(chain, tmp_path):
+    """Adam's moments restart at zero on a slim resume, so its first steps are sign steps of the full rate: at the
+    configured 1e-3 they moved the 3900 policy by a KL of 11 in the first iteration (it fell within 16 steps for the
+    next 30 iterations; here, without the restart, up to 3.2). The adaptive rate restarts at rsl-rl's floor instead
+    and climbs: every mini-batch's KL to the rollout policy stays within the band the schedule works in (it lowers
+    the rate above twice the desired 0.01, so it overshoots that a little, never by a jump)."""
+    from cola_warp.train.checkpoints import slim
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    path = slim(latest(chain["wbc"]), tmp_path / "slim.pt")
+    runner, _ = build(TrainArgs(stage="wbc", num_envs=4, device="cpu", max_iterations=100), None)
+    runner.load_resume(str(path))
+    alg, kls, rates = runner.alg, [], []
+    measure = alg.actor.get_kl_divergence
+
+    def kl(old, new):
+        out = measure(old, new)
+        kls.append(float(out.mean()))
+        rates.append(alg.learning_rate)
+        return out
+
+    alg.actor.get_kl_divergence = kl
+    runner.learn(1)
+    assert rates[0] == pytest.approx(1e-5)
+    assert len(kls) == 20 and max(kls) < 0.1, kls
+
+
 @pytest.mark.parametrize("stage", ["wbc", "student"])
 def test_resume_from_a_slim_checkpoint(chain, tmp_path, stage, capsys):
     """A checkpoint without optimizer moments (as kept in git) resumes: weights and iteration continue."""

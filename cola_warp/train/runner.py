@@ -20,6 +20,9 @@ from cola_warp.train.models import load_actor_state
 from cola_warp.train.stages import TrainArgs, runner_config, task_config
 from cola_warp.train.vecenv import ColaVecEnv
 
+ADAPTIVE_FLOOR = 1e-5
+"""rsl-rl's lowest adaptive PPO learning rate: where a resume without optimizer moments restarts it."""
+
 
 class _Checkpointing:
     """Mixed into the rsl-rl runners: atomic saves carrying the layout and RNG, one-line progress."""
@@ -45,6 +48,8 @@ class _Checkpointing:
         if parts is not None:
             print(f"[{self.layout['stage']}] {path} holds no optimizer moments: Adam restarts from zero", flush=True)
         self.alg.load(ckpt, parts, True)
+        if parts is not None and self.cfg["algorithm"].get("schedule") == "adaptive":
+            self._restart_adaptive_rate()
         self.current_learning_iteration = ckpt["iter"] + 1
         env_rng = ck.restore_rng(ckpt["infos"]["rng"])
         env = self.vec.env
@@ -53,6 +58,14 @@ class _Checkpointing:
         else:  # the worlds' random streams belong to a run of another size: keep this run's seeds
             print(f"[{self.layout['stage']}] {path} was saved with {len(env_rng)} worlds, this run has "
                   f"{env.num_envs}: the worlds' random streams start from this run's seed", flush=True)  # fmt: skip
+
+    def _restart_adaptive_rate(self) -> None:
+        """Fresh Adam moments make the first steps sign steps of the full rate (at 1e-3 they moved a trained
+        policy by a KL of 11 in one iteration); from the floor the KL-driven rate climbs back (x1.5 a mini-batch)
+        as far as the desired KL allows."""
+        self.alg.learning_rate = ADAPTIVE_FLOOR
+        for group in self.alg.optimizer.param_groups:
+            group["lr"] = ADAPTIVE_FLOOR
 
     def _one_line_log(self, original, **kw) -> None:
         lg = self.logger
