@@ -77,8 +77,8 @@ def test_robot_spawns_above_the_ground_on_every_tile(terrain):
     cfg = stage_config("wbc", terrain=terrain, num_envs=8, randomization=rz, resets=ResetConfig(joint_noise=0.0))
     cfg = dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, terrain_levels=levels))
     env = ColaEnv(cfg)
-    env.t_level.copy_(torch.arange(8, dtype=torch.int32) % levels)
-    env.reset()
+    env.set_terrain_levels(np.arange(8) % levels)  # resets every world onto its tile of that level
+    assert env.t_level.tolist() == [0, 1, 2, 3, 0, 1, 2, 3] and float(env.t_level_mean[0]) == 1.5
     m, grid = env.scene.model, env.scene.grid
     d = mujoco.MjData(m)
     robot = np.flatnonzero(m.body_rootid[m.geom_bodyid] == env.scene.body("pelvis"))
@@ -94,6 +94,16 @@ def test_robot_spawns_above_the_ground_on_every_tile(terrain):
         assert abs(lowest) < 0.01, (terrain, w, lowest)
         clear = min(lowest_point(m, d, g) - grid.height_at(*d.geom_xpos[g][:2]) for g in env.body_geoms)
         assert clear > 0.01, (terrain, w, clear)  # the rest of the robot (not colliding with the terrain) is clear
+
+
+def test_terrain_levels_are_checked():
+    env = ColaEnv(stage_config("wbc", terrain="tiles", num_envs=3))
+    for bad, message in (([0, 1], "3 integers"), ([0.5, 1.0, 2.0], "3 integers"), ([0, -1, 2], "lie in 0.."),
+                         ([0, 1, env.scene.grid.levels], "lie in 0..")):  # fmt: skip
+        with pytest.raises(ValueError, match=message):
+            env.set_terrain_levels(np.array(bad))
+    with pytest.raises(ValueError, match="tiled terrain"):
+        ColaEnv(stage_config("wbc", terrain="flat", num_envs=3)).set_terrain_levels(np.zeros(3, int))
 
 
 def test_levels_move_up_and_down():

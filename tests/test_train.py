@@ -1,8 +1,10 @@
 """CPU smoke tests of the three stages: 2 iterations on 4 envs each, chained; resume; export; mismatches."""
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -130,6 +132,33 @@ def test_slim_resume_does_not_jump_the_policy(chain, tmp_path):
     runner.learn(1)
     assert rates[0] == pytest.approx(1e-5)
     assert len(kls) == 20 and max(kls) < 0.1, kls
+
+
+def test_resume_keeps_the_terrain_curriculum(tmp_path, capsys):
+    """Checkpoints carry every world's terrain level: a resume puts each world back on its level's tile (chunked
+    runs restarted every world at level 0 before), and a run of another size draws its levels from the saved."""
+    from cola_warp.train.checkpoints import read, slim
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    args = TrainArgs(stage="wbc", terrain="tiles", num_envs=4, device="cpu", max_iterations=100)
+    runner, env = build(args, None)
+    levels = [3, 0, 5, 1]
+    env.set_terrain_levels(np.array(levels))
+    runner.save(str(tmp_path / "full.pt"))
+    path = slim(tmp_path / "full.pt", tmp_path / "slim.pt")
+    assert read(path)["infos"]["terrain_levels"].tolist() == levels
+    resumed, env2 = build(args, None)
+    resumed.load_resume(str(path))
+    assert env2.t_level.tolist() == levels
+    grid = env2.scene.grid
+    for w, level in enumerate(levels):
+        centre = grid.tile_center(level, w % len(grid.types))
+        assert np.linalg.norm(env2.world.qpos[w].numpy()[:2] - centre) < 0.5 * grid.tile_size
+    bigger, env3 = build(replace(args, num_envs=6), None)
+    bigger.load_resume(str(path))
+    assert set(env3.t_level.tolist()) <= set(levels)
+    assert "6 worlds draw their terrain levels from the 4 saved" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("stage", ["wbc", "student"])

@@ -558,6 +558,19 @@ class ColaEnv:
         """Both observation buffer sets; steps write them in turn and `obs` is the latest."""
         return self._obs_sets[0], self._obs_sets[1]
 
+    def set_terrain_levels(self, levels: torch.Tensor | np.ndarray) -> None:
+        """Gives every world its terrain level (a resumed curriculum) and resets every world onto its tile there."""
+        if self.tiles is None:
+            raise ValueError(f"terrain levels need a tiled terrain; this env's is {self.cfg.scene.terrain!r}")
+        lv = torch.as_tensor(np.asarray(levels))
+        if lv.shape != (self.num_envs,) or lv.is_floating_point():
+            raise ValueError(f"terrain levels must be {self.num_envs} integers, got {tuple(lv.shape)} {lv.dtype}")
+        if len(lv) and (lv.min() < 0 or lv.max() >= self.tiles.levels):
+            raise ValueError(f"terrain levels must lie in 0..{self.tiles.levels - 1}, got {lv.min()}..{lv.max()}")
+        self.t_level.copy_(lv.to(self.torch_device, torch.int32))
+        self.t_level_mean.fill_(float(lv.double().mean()))
+        self.reset()
+
     def add_teacher_policy(self, history: int, height_command: str = "object") -> None:
         """Adds the group "teacher_policy" to both buffer sets, written by every step: the newest `history` frames of
         the policy group and the command as the teacher saw it in its own stage (a follower teacher's height

@@ -39,6 +39,8 @@ class _Checkpointing:
             "layout": self.layout, "rng": ck.rng_state(env_rng), "actor_cfg": self.cfg[key],
             "actor_obs_groups": self.cfg["obs_groups"][key], "actor_key": f"{key}_state_dict", **(infos or {}),
         }  # fmt: skip
+        if self.vec.env.tiles is not None:
+            saved["infos"]["terrain_levels"] = self.vec.env.t_level.cpu().numpy().copy()
         ck.atomic_save(saved, path)
 
     def load_resume(self, path: str) -> None:
@@ -58,6 +60,21 @@ class _Checkpointing:
         else:  # the worlds' random streams belong to a run of another size: keep this run's seeds
             print(f"[{self.layout['stage']}] {path} was saved with {len(env_rng)} worlds, this run has "
                   f"{env.num_envs}: the worlds' random streams start from this run's seed", flush=True)  # fmt: skip
+        self._restore_terrain_levels(ckpt["infos"].get("terrain_levels"), path)
+
+    def _restore_terrain_levels(self, saved: np.ndarray | None, path: str) -> None:
+        """The curriculum goes on where it was: each world back on its saved level (a run of another size draws
+        its worlds' levels from the saved ones, so the mix of levels is kept; levels past this terrain's last
+        row are clipped to it)."""
+        env = self.vec.env
+        if env.tiles is None or saved is None:
+            return
+        levels = np.asarray(saved)
+        if len(levels) != env.num_envs:
+            print(f"[{self.layout['stage']}] {path}: {env.num_envs} worlds draw their terrain levels from the "
+                  f"{len(levels)} saved", flush=True)  # fmt: skip
+            levels = np.random.choice(levels, env.num_envs)
+        env.set_terrain_levels(np.clip(levels, 0, env.tiles.levels - 1))
 
     def _restart_adaptive_rate(self) -> None:
         """Fresh Adam moments make the first steps sign steps of the full rate (at 1e-3 they moved a trained
