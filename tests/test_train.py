@@ -54,6 +54,25 @@ def test_fixed_learning_rate_is_kept_and_logged(chain, tmp_path):
     assert all(1e-5 <= r["learning_rate"] <= 1e-2 for r in adaptive)
 
 
+def test_episodes_start_at_random_steps(tmp_path, monkeypatch):
+    """As in the release, training starts every world at a random step of its episode (uniform over the episode):
+    the worlds' step counters differ, so their timeouts do not all come in the same step."""
+    import cola_warp.train.runner as runner_module
+    from cola_warp.train.stages import TrainArgs
+
+    built = {}
+    build = runner_module.build
+
+    def keep(*args, **kwargs):
+        built["runner"], built["env"] = build(*args, **kwargs)
+        return built["runner"], built["env"]
+
+    monkeypatch.setattr(runner_module, "build", keep)
+    runner_module.train(TrainArgs(stage="wbc", num_envs=16, device="cpu", max_iterations=1), tmp_path / "run")
+    steps = built["env"].t_step.tolist()
+    assert len(set(steps)) > 8 and max(steps) <= built["env"].max_episode_length, steps
+
+
 def test_resume_continues_iterations(chain, tmp_path):
     """--max-iterations is the run's total: resuming model_0 of a 2-iteration run does iteration 1 only, and the
     progress rows after the checkpoint are replaced, not repeated."""

@@ -220,6 +220,8 @@ def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None, r
     if resume and runner.progress_file and runner.progress_file.exists():
         _drop_rows_after(runner.progress_file, done)
     start = time.time()
-    runner.learn(remaining)
+    # as the release trains: every world starts at a random step of its episode, so episodes (and the timeouts
+    # that end them) do not all end together in every run and after every resume
+    runner.learn(remaining, init_at_random_ep_len=True)
     print(f"[{a.stage}] {remaining} iterations in {time.time() - start:.1f}s ({a.max_iterations} in all)", flush=True)
     return ck.latest(run_dir) if run_dir else None
