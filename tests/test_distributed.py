@@ -40,3 +40,14 @@ def test_rank_without_run_dir_writes_nothing(tmp_path, monkeypatch):
     args = TrainArgs(stage="wbc", num_envs=2, device="cpu", max_iterations=1, history=4, save_interval=1)
     assert train(args, None) is None
     assert list(tmp_path.iterdir()) == []
+
+
+def test_rank_without_run_dir_stops_at_max_seconds_too(tmp_path, monkeypatch, capsys):
+    """Every rank checks the deadline (rank 0's clock decides), also one that saves nothing."""
+    from cola_warp.train.runner import train
+
+    monkeypatch.chdir(tmp_path)
+    args = TrainArgs(stage="wbc", num_envs=2, device="cpu", max_iterations=5, history=4, max_seconds=1e-6)
+    assert train(args, None) is None
+    assert "stopped at iteration 1 of 5" in capsys.readouterr().out
+    assert list(tmp_path.iterdir()) == []

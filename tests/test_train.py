@@ -73,6 +73,20 @@ def test_episodes_start_at_random_steps(tmp_path, monkeypatch):
     assert len(set(steps)) > 8 and max(steps) <= built["env"].max_episode_length, steps
 
 
+def test_max_seconds_stops_saves_and_resumes(tmp_path, capsys):
+    """--max-seconds ends training after the iteration that passes it, with that iteration saved (a job's wall
+    limit no longer costs the iterations since the last save), and the run resumes from there."""
+    from cola_warp.train.checkpoints import read
+
+    run = tmp_path / "timed"
+    assert main(["wbc", *COMMON, "--max-iterations", "50", "--max-seconds", "1e-6", "--run-dir", str(run)]) == 0
+    assert "stopped at iteration 1 of 50: --max-seconds 1e-06 reached" in capsys.readouterr().out
+    assert read(latest(run))["iter"] == 0
+    assert main(["wbc", *COMMON, "--max-iterations", "3", "--resume", str(latest(run)), "--run-dir", str(run)]) == 0
+    rows = [json.loads(line)["it"] for line in (run / "progress.jsonl").read_text().splitlines()]
+    assert rows == [1, 2, 3] and read(latest(run))["iter"] == 2
+
+
 def test_resume_continues_iterations(chain, tmp_path):
     """--max-iterations is the run's total: resuming model_0 of a 2-iteration run does iteration 1 only, and the
     progress rows after the checkpoint are replaced, not repeated."""
@@ -383,6 +397,8 @@ def _bad_cases():
         ("train", ["wbc", "--history", "0"]),
         ("train", ["wbc", "--history", "-3"]),
         ("train", ["wbc", "--num-envs", "0"]),
+        ("train", ["wbc", "--max-seconds", "0"]),
+        ("train", ["wbc", "--max-seconds", "-10"]),
         ("train", ["wbc", "--learning-rate", "0"]),
         ("train", ["wbc", "--learning-rate", "-1e-3"]),
         ("train", ["wbc", "--device", "tpu"]),

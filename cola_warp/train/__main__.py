@@ -35,6 +35,12 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--resume", default=None, help="checkpoint of this stage to go on from")
         s.add_argument("--run-dir", default=None, help="default runs/<stage>")
         s.add_argument("--save-interval", type=int, default=50)
+        s.add_argument(
+            "--max-seconds",
+            type=float,
+            default=None,
+            help="stop after the iteration that passes this many seconds of training, saving it",
+        )
         s.add_argument("--learning-rate", type=float, default=1e-3, help="PPO's initial (or fixed) rate")
         s.add_argument(
             "--lr-schedule",
@@ -89,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
                       num_envs=args.num_envs, device=args.device, max_iterations=args.max_iterations,
                       history=args.history, seed=args.seed, base=args.base, baseline=args.baseline,
                       save_interval=args.save_interval, torch_compile=args.torch_compile, tf32=args.tf32,
-                      learning_rate=args.learning_rate, lr_schedule=args.lr_schedule)  # fmt: skip
+                      learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
+                      max_seconds=args.max_seconds)  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)

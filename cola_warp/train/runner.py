@@ -24,11 +24,17 @@ ADAPTIVE_FLOOR = 1e-5
 """rsl-rl's lowest adaptive PPO learning rate: where a resume without optimizer moments restarts it."""
 
 
+class _OutOfTime(Exception):
+    """Raised after the iteration that passes `TrainArgs.max_seconds`."""
+
+
 class _Checkpointing:
     """Mixed into the rsl-rl runners: atomic saves carrying the layout and RNG, one-line progress."""
 
     layout: dict
     vec: ColaVecEnv
+    deadline: float | None = None
+    """time.time() past which training stops at the end of an iteration."""
 
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
@@ -85,6 +91,18 @@ class _Checkpointing:
             group["lr"] = ADAPTIVE_FLOOR
 
     def _one_line_log(self, original, **kw) -> None:
+        self._log_iteration(original, **kw)
+        if self.deadline is not None and self._time_is_up():
+            raise _OutOfTime
+
+    def _time_is_up(self) -> bool:
+        """Rank 0's clock decides for every rank, so that all ranks stop after the same iteration."""
+        up = torch.tensor(float(time.time() > self.deadline), device=self.device)
+        if self.is_distributed:
+            torch.distributed.broadcast(up, src=0)
+        return bool(up.item())
+
+    def _log_iteration(self, original, **kw) -> None:
         lg = self.logger
         self.episode_book.flush()
         with contextlib.redirect_stdout(io.StringIO()):  # rsl-rl's own multi-line report
@@ -220,8 +238,19 @@ def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None, r
     if resume and runner.progress_file and runner.progress_file.exists():
         _drop_rows_after(runner.progress_file, done)
     start = time.time()
-    # as the release trains: every world starts at a random step of its episode, so episodes (and the timeouts
-    # that end them) do not all end together in every run and after every resume
-    runner.learn(remaining, init_at_random_ep_len=True)
-    print(f"[{a.stage}] {remaining} iterations in {time.time() - start:.1f}s ({a.max_iterations} in all)", flush=True)
+    runner.deadline = start + a.max_seconds if a.max_seconds is not None else None
+    try:
+        # as the release trains: every world starts at a random step of its episode, so episodes (and the
+        # timeouts that end them) do not all end together in every run and after every resume
+        runner.learn(remaining, init_at_random_ep_len=True)
+    except _OutOfTime:
+        it = runner.current_learning_iteration
+        if runner.logger.writer is not None:
+            runner.save(str(Path(runner.logger.log_dir) / f"model_{it}.pt"))
+            runner.logger.stop_logging_writer()
+        print(f"[{a.stage}] stopped at iteration {it + 1} of {a.max_iterations}: --max-seconds {a.max_seconds:g} "
+              f"reached ({it + 1 - done} iterations in {time.time() - start:.1f}s)", flush=True)  # fmt: skip
+    else:
+        print(f"[{a.stage}] {remaining} iterations in {time.time() - start:.1f}s ({a.max_iterations} in all)",
+              flush=True)  # fmt: skip
     return ck.latest(run_dir) if run_dir else None

@@ -51,11 +51,15 @@ class TrainArgs:
     """PPO's (initial) learning rate; distillation's learning rate."""
     lr_schedule: str = "adaptive"
     """PPO: "adaptive" (rsl-rl's KL-driven rate, desired KL 0.01) or "fixed" (`learning_rate` throughout)."""
+    max_seconds: float | None = None
+    """Stop after the iteration that passes this many seconds of training and save it (wall-clock-limited jobs)."""
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "max_iterations", "save_interval", "steps_per_env"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if self.max_seconds is not None and not self.max_seconds > 0:
+            raise ValueError(f"max-seconds must be positive, got {self.max_seconds}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning-rate must be positive, got {self.learning_rate}")
         if self.lr_schedule not in LR_SCHEDULES:
