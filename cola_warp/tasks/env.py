@@ -565,8 +565,9 @@ class ColaEnv:
         lv = torch.as_tensor(np.asarray(levels))
         if lv.shape != (self.num_envs,) or lv.is_floating_point():
             raise ValueError(f"terrain levels must be {self.num_envs} integers, got {tuple(lv.shape)} {lv.dtype}")
-        if len(lv) and (lv.min() < 0 or lv.max() >= self.tiles.levels):
-            raise ValueError(f"terrain levels must lie in 0..{self.tiles.levels - 1}, got {lv.min()}..{lv.max()}")
+        low, high = int(lv.min()), int(lv.max())
+        if low < 0 or high >= self.tiles.levels:
+            raise ValueError(f"terrain levels must lie in 0..{self.tiles.levels - 1}, got {low}..{high}")
         self.t_level.copy_(lv.to(self.torch_device, torch.int32))
         self.t_level_mean.fill_(float(lv.double().mean()))
         self.reset()

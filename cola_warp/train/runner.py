@@ -97,9 +97,10 @@ class _Checkpointing:
 
     def _time_is_up(self) -> bool:
         """Rank 0's clock decides for every rank, so that all ranks stop after the same iteration."""
+        if not self.is_distributed:
+            return time.time() > self.deadline
         up = torch.tensor(float(time.time() > self.deadline), device=self.device)
-        if self.is_distributed:
-            torch.distributed.broadcast(up, src=0)
+        torch.distributed.broadcast(up, src=0)
         return bool(up.item())
 
     def _log_iteration(self, original, **kw) -> None:
