@@ -112,8 +112,9 @@ def test_applied_velocity_is_tracked_in_the_world_frame_with_a_yawed_object():
         wp.array(np.c_[qpos, np.zeros((1, 29))], dtype=float, device="cpu"), z(1, 35), z(1, 35), z(1, 29), robot,
         carry, wp.zeros(2, dtype=wp.vec3, device="cpu"), wp.zeros(2, dtype=wp.quat, device="cpu"), z(1, 4),
         wp.array([[0.5, 0.0, 0.0, 0.8]], dtype=float, device="cpu"), wp.zeros((1, 2), dtype=wp.transform, device="cpu"),
-        z(1, 29), z(1, 29), z(29), wp.zeros(29, dtype=int, device="cpu"), z(29), z(29),
-        wp.zeros(1, dtype=wp.int32, device="cpu"), wp.array(weights, dtype=float, device="cpu"), 1.0, 1],
+        z(1, 29), z(1, 29), z(29), wp.zeros(29, dtype=int, device="cpu"), wp.zeros(29, dtype=wp.int32, device="cpu"),
+        z(29), z(29), z(29), wp.zeros(1, dtype=wp.int32, device="cpu"), wp.array(weights, dtype=float, device="cpu"),
+        1.0, 1],
         outputs=[terms, z(1), z(1, K_rew.NUM_TERMS)], device="cpu")  # fmt: skip
     assert terms.numpy()[0, K_rew.TERM["obj_lin_vel"]] == pytest.approx(1.0)
 

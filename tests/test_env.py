@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import OBJECT_NAMES, make_env
+from scipy.spatial.transform import Rotation
 
 from cola_warp.kernels import observations as K_obs
 from cola_warp.tasks.config import (
@@ -393,3 +394,49 @@ def test_foot_clearance_is_mujocos_distance_to_the_ground(collider):
             native = min(mujoco.mj_geomDistance(m, d, g, ground, 0.5, fromto) for g in feet[f] for ground in grounds)
             assert env.t_robot_foot_clearance[w, f].item() == pytest.approx(native, abs=2e-4), (w, f)
             assert bool(env.t_robot_foot_contact[w, f]) == (native < CONTACT_CLEARANCE), (w, f)
+
+
+def test_release_posture_terms_on_a_posed_g1():
+    """Toes turned out by the hip yaw, a torso pitched by the waist, ankles moved between two steps: feet_yaw and
+    torso_orientation read the posture that native MuJoCo's kinematics gives for the env's qpos, and
+    ankle_action_rate the squared change of the four ankle actions alone."""
+    import mujoco
+
+    from cola_warp.kernels import rewards as K_rew
+
+    env = ColaEnv(stage_config("wbc", num_envs=2, resets=ResetConfig(joint_noise=0.0), pushes=PushConfig(max_force=0),
+                               randomization=RandomizationConfig.off()))  # fmt: skip
+    env.reset()
+    targets = {"left_hip_yaw_joint": 1.0, "right_hip_yaw_joint": -0.9, "waist_pitch_joint": 0.4}
+    first = torch.zeros(2, 29)
+    for joint, angle in targets.items():
+        j = env.joint_names.index(joint)
+        first[:, j] = angle / float(env.action_scale[j])
+    ankles = [env.joint_names.index(f"{s}_ankle_{a}_joint") for s in ("left", "right") for a in ("pitch", "roll")]
+    assert sorted(np.flatnonzero(env.ankle_joint)) == sorted(ankles)
+    for _ in range(10):
+        env.step(first)
+    second = first.clone()
+    second[:, ankles] = torch.tensor([0.3, -0.2, 0.1, 0.4])
+    second[:, env.joint_names.index("left_knee_joint")] += 0.5  # not an ankle: no ankle_action_rate
+    env.step(second)
+    w, dt, term = env.cfg.rewards, env.dt, K_rew.TERM
+    # body poses are those of the last physics step's kinematics, one step before qpos: qpos = qpos_then + h qvel
+    m = env.scene.model
+    d = mujoco.MjData(m)
+    qpos, qvel = env.world.qpos[0].numpy().astype(np.float64), env.world.qvel[0].numpy().astype(np.float64)
+    qpos_then = qpos.copy()
+    mujoco.mj_integratePos(m, qpos_then, qvel, -m.opt.timestep)
+    d.qpos[:] = qpos_then
+    mujoco.mj_kinematics(m, d)
+    pelvis = Rotation.from_quat(qpos[[4, 5, 6, 3]]).as_matrix()  # the pelvis frame is the root's, from qpos
+    toes_y = [(pelvis.T @ d.xmat[m.body(f"{s}_ankle_roll_link").id].reshape(3, 3)[:, 0])[1] for s in ("left", "right")]
+    assert toes_y[0] > 0.3 and toes_y[1] < -0.25  # the feet really turned out
+    expected = sum(max(abs(y) - 0.2, 0.0) for y in toes_y)
+    assert env.t_terms[0, term["feet_yaw"]].item() == pytest.approx(w.feet_yaw * dt * expected, rel=1e-3)
+    torso_g = d.xmat[m.body("torso_link").id].reshape(3, 3).T @ np.array([0.0, 0.0, -1.0])
+    assert np.hypot(*torso_g[:2]) > 0.3  # the torso really pitched
+    got = env.t_terms[0, term["torso_orientation"]].item()
+    assert got == pytest.approx(w.torso_orientation * dt * (torso_g[:2] ** 2).sum(), rel=1e-3)
+    rate = float(((second - first)[0, ankles] ** 2).sum())
+    assert env.t_terms[0, term["ankle_action_rate"]].item() == pytest.approx(w.ankle_action_rate * dt * rate, rel=1e-5)

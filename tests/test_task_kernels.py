@@ -20,10 +20,10 @@ from cola_warp.tasks.config import RewardWeights
 
 DEV = "cpu"
 RNG = np.random.default_rng(1)
-ROBOT = {"lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
-         "foot_vel": (2, 3), "foot_contact": (2,), "foot_clearance": (2,), "foot_height": (2,), "air_time": (2,),
-         "contact_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3), "grasp_pos": (2, 3),
-         "grasp_quat": (2, 4)}  # fmt: skip
+ROBOT = {"lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "torso_gravity_b": (3,), "height": (),
+         "foot_pos": (2, 3), "foot_vel": (2, 3), "foot_contact": (2,), "foot_clearance": (2,), "foot_height": (2,),
+         "air_time": (2,), "contact_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3), "foot_forward_b": (2, 3),
+         "grasp_pos": (2, 3), "grasp_quat": (2, 4)}  # fmt: skip
 CARRY = {"robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
          "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)}  # fmt: skip
 
@@ -209,7 +209,7 @@ def test_derive_state():
     sole, radius = rand(2, 3, 3, lo=-0.05, hi=0.05), rand(2, 3, lo=0.0, hi=0.02)
     wp.launch(K_state.derive_state, n, inputs=[
         arr(qpos), arr(qvel), arr(xpos, wp.vec3), arr(xquat, wp.quat), arr(xipos, wp.vec3), arr(site, wp.vec3),
-        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), wp.vec2i(3, 5), wp.vec2i(*feet), arr(sole, wp.vec3), arr(radius), 4,
+        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), wp.vec2i(3, 5), wp.vec2i(*feet), 2, arr(sole, wp.vec3), arr(radius), 4,
         13, 4, dt, _ramp(*slope), arr(length), arr(fresh, wp.int32), robot, carry], device=DEV)  # fmt: skip
     rot = Rotation.from_quat(q)
     ground = lambda x: np.maximum(0.0, (x - slope[0]) * slope[1])  # noqa: E731
@@ -229,6 +229,10 @@ def test_derive_state():
     np.testing.assert_array_equal(robot.foot_contact.numpy(), contact)
     np.testing.assert_allclose(robot.foot_height.numpy(), site[:, :2, 2] - ground(site[:, :2, 0]), rtol=1e-5)
     np.testing.assert_allclose(robot.knee_pos.numpy(), xpos[:, [3, 5]], rtol=1e-6)
+    torso_g = Rotation.from_quat(xq[:, 2]).inv().apply([0, 0, -1.0])
+    np.testing.assert_allclose(robot.torso_gravity_b.numpy(), torso_g, rtol=1e-4, atol=1e-5)
+    toes = np.stack([rot.inv().apply(Rotation.from_quat(xq[:, b]).apply([1.0, 0, 0])) for b in feet], axis=1)
+    np.testing.assert_allclose(robot.foot_forward_b.numpy(), toes, rtol=1e-4, atol=1e-5)
     # gait timers as Isaac Lab's contact sensor keeps them; a just-reset world starts from zero
     air, on = r0["air_time"].copy(), r0["contact_time"].copy()
     air[1], on[1] = 0.0, 0.0
@@ -291,7 +295,11 @@ def test_compute_rewards():
     ee = np.concatenate([rand(n, 2, 3) * 0.1, ee_q], axis=2)
     last, prev, default = rand(n, j), rand(n, j), rand(j)
     group = RNG.integers(0, 4, j).astype(np.int32)
+    ankle = RNG.integers(0, 2, j).astype(np.int32)
     lo, hi = rand(j, lo=-0.5, hi=-0.2), rand(j, lo=0.2, hi=0.5)
+    qvel[2:, 6:] *= 40.0  # joint speeds on both sides of the soft limits, and beyond them by over 1 rad/s (world 1,
+    # the standing command, keeps slow joints so that stand_still is not zero)
+    vmax = rand(j, lo=15.0, hi=40.0)
     term = np.array([0, 1, 0, 0, 1, 0], np.int32)
     weights = rand(K_rew.NUM_TERMS, lo=-2, hi=2)
     for has_object in (0, 1):
@@ -299,8 +307,9 @@ def test_compute_rewards():
         reward, sums = wp.zeros(n, dtype=float, device=DEV), arr(np.ones((n, K_rew.NUM_TERMS)))
         wp.launch(K_rew.compute_rewards, n, inputs=[
             arr(qpos), arr(qvel), arr(qacc), arr(tau), robot, carry, arr(gd, wp.vec3), arr(gqd, wp.quat), arr(goal),
-            arr(applied), arr(ee, wp.transform), arr(last), arr(prev), arr(default), arr(group, int), arr(lo),
-            arr(hi), arr(term, wp.int32), arr(weights), dt, has_object], outputs=[terms, reward, sums],
+            arr(applied), arr(ee, wp.transform), arr(last), arr(prev), arr(default), arr(group, int),
+            arr(ankle, wp.int32), arr(lo), arr(hi), arr(vmax), arr(term, wp.int32), arr(weights), dt, has_object],
+            outputs=[terms, reward, sums],
             device=DEV)  # fmt: skip
         val = {}
         yaw = yaw_of(q)
@@ -319,11 +328,15 @@ def test_compute_rewards():
         val["lin_vel_z"] = v[:, 2] ** 2
         val["ang_vel_xy"] = (r["ang_vel_b"][:, :2] ** 2).sum(1)
         val["orientation"] = (r["gravity_b"][:, :2] ** 2).sum(1)
+        val["torso_orientation"] = (r["torso_gravity_b"][:, :2] ** 2).sum(1)
         val["action_rate"] = ((last - prev) ** 2).sum(1)
+        val["ankle_action_rate"] = ((last - prev) ** 2 * ankle).sum(1)
+        val["joint_vel_limits"] = np.clip(np.abs(qvel[:, 6:]) - 0.9 * vmax, 0.0, 1.0).sum(1)
         val["joint_acc"] = (qacc[:, 6:] ** 2).sum(1)
         val["energy"] = np.abs(tau * qvel[:, 6:]).sum(1)
         x = qpos[:, 7:]
-        val["joint_limits"] = (np.maximum(lo - x, 0) + np.maximum(x - hi, 0)).sum(1)
+        beyond = np.maximum(lo - x, 0) + np.maximum(x - hi, 0)
+        val["joint_limits"], val["ankle_limits"] = beyond.sum(1), (beyond * ankle).sum(1)
         dev = np.abs(x - default)
         for name, g in (("deviation_hip", 1), ("deviation_arms", 2), ("deviation_waist_yaw", 3)):
             val[name] = (dev * (group == g)).sum(1)
@@ -344,6 +357,7 @@ def test_compute_rewards():
         knees = np.linalg.norm(r["knee_pos"][:, 0] - r["knee_pos"][:, 1], axis=1)
         val["feet_too_near"], val["feet_too_far"] = np.maximum(0.2 - feet, 0), np.maximum(feet - 0.42, 0)
         val["knees_too_near"], val["knees_too_far"] = np.maximum(0.18 - knees, 0), np.maximum(knees - 0.4, 0)
+        val["feet_yaw"] = np.maximum(np.abs(r["foot_forward_b"][..., 1]) - 0.2, 0).sum(1)
         val["termination"] = term.astype(float)
         for name in ("obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height", "support_force"):
             val[name] = np.zeros(n)

@@ -29,6 +29,13 @@ KEYFRAME = "carry"
 HOLDING_BODIES = ("left_elbow_link", "right_elbow_link")
 """Roots of the forearm-and-hand subtrees that hold the object and so do not collide with it."""
 FOOT_BODIES = ("left_ankle_roll_link", "right_ankle_roll_link")
+ANKLE_JOINTS = ("ankle_pitch", "ankle_roll")
+"""Joint-name fragments of the ankles (their own action-rate and limit penalties)."""
+VELOCITY_LIMITS = {"hip_roll": 20.0, "knee": 20.0, "hip_pitch": 32.0, "hip_yaw": 32.0, "waist_yaw": 32.0,
+                   "wrist_pitch": 22.0, "wrist_yaw": 22.0}  # fmt: skip
+"""Joint velocity limits by joint-name fragment, rad/s: the motors' (7520-22 20, 7520-14 32, 4010 22); every other
+joint (the 5020s and the 4-bar pairs of 5020s) 37. MuJoCo has no velocity limit: a reward term reads these."""
+DEFAULT_VELOCITY_LIMIT = 37.0
 OBJECT_JOINTS = ("obj_x", "obj_y", "obj_z", "obj_roll", "obj_pitch", "obj_yaw")
 TERRAINS = ("flat", "slope", "tiles", *TILE_TYPES[1:])
 """flat; slope (one ramp ahead, for the carry eval); tiles (every tile type, a column each, levels as rows); or the

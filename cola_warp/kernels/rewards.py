@@ -21,6 +21,8 @@ TRACK_SCALE = 0.25  # (0.5)^2, the release's std of its velocity tracking
 AIR_TIME_CAP = 0.4
 MOVING_COMMAND = 0.1  # a command above this asks for steps (m/s; rad/s added for the swing-height term)
 FEET_NEAR, FEET_FAR, KNEES_NEAR, KNEES_FAR = 0.2, 0.42, 0.18, 0.4  # the release's phase-1 distances, m
+FOOT_YAW_TOLERANCE = 0.2  # |y| of a foot's forward axis (pelvis frame) allowed before feet_yaw counts
+VELOCITY_SOFT_RATIO = 0.9  # joint speeds beyond this share of the motor's limit are penalized
 # joint groups of the deviation terms (`deviation_group` per joint)
 DEV_NONE, DEV_HIP, DEV_ARMS, DEV_WAIST_YAW = 0, 1, 2, 3
 
@@ -35,6 +37,8 @@ DEVIATION_WAIST_YAW, FEET_SLIP, FEET_AIR_TIME = _S["deviation_waist_yaw"], _S["f
 STAND_STILL, TERMINATION = _S["stand_still"], _S["termination"]
 FEET_HEIGHT, FLY, FEET_TOO_NEAR, FEET_TOO_FAR = _S["feet_height"], _S["fly"], _S["feet_too_near"], _S["feet_too_far"]
 KNEES_TOO_NEAR, KNEES_TOO_FAR = _S["knees_too_near"], _S["knees_too_far"]
+TORSO_ORIENTATION, FEET_YAW, ANKLE_ACTION_RATE = _S["torso_orientation"], _S["feet_yaw"], _S["ankle_action_rate"]
+ANKLE_LIMITS, JOINT_VEL_LIMITS = _S["ankle_limits"], _S["joint_vel_limits"]
 OBJ_LIN_VEL, OBJ_YAW_VEL, OBJ_Z_VEL = _S["obj_lin_vel"], _S["obj_yaw_vel"], _S["obj_z_vel"]
 END_HEIGHT, SUPPORT_FORCE = _S["end_height"], _S["support_force"]
 TermVector = wp.types.vector(length=NUM_TERMS, dtype=float)
@@ -64,8 +68,10 @@ def compute_rewards(
     prev_action: wp.array2d[float],
     default_pose: wp.array[float],
     deviation_group: wp.array[int],
+    ankle_joint: wp.array[wp.int32],
     soft_lo: wp.array[float],
     soft_hi: wp.array[float],
+    velocity_limit: wp.array[float],
     terminated: wp.array[wp.int32],
     weights: wp.array[float],
     dt: float,
@@ -105,12 +111,17 @@ def compute_rewards(
     val[LIN_VEL_Z] = v[2] * v[2]
     val[ANG_VEL_XY] = wb[0] * wb[0] + wb[1] * wb[1]
     val[ORIENTATION] = gb[0] * gb[0] + gb[1] * gb[1]
+    tg = robot.torso_gravity_b[w]
+    val[TORSO_ORIENTATION] = tg[0] * tg[0] + tg[1] * tg[1]
 
     # joints
     rate = float(0.0)
+    ankle_rate = float(0.0)
     acc = float(0.0)
     energy = float(0.0)
     lim = float(0.0)
+    ankle_lim = float(0.0)
+    too_fast = float(0.0)
     dev = wp.vec4(0.0)
     qd2 = float(0.0)
     nj = last_action.shape[1]
@@ -121,13 +132,21 @@ def compute_rewards(
         qd = qvel[w, 6 + j]
         qd2 += qd * qd
         energy += wp.abs(actuator_force[w, j] * qd)
+        too_fast += wp.clamp(wp.abs(qd) - VELOCITY_SOFT_RATIO * velocity_limit[j], 0.0, 1.0)
         x = qpos[w, 7 + j]
-        lim += wp.max(soft_lo[j] - x, 0.0) + wp.max(x - soft_hi[j], 0.0)
+        beyond = wp.max(soft_lo[j] - x, 0.0) + wp.max(x - soft_hi[j], 0.0)
+        lim += beyond
+        if ankle_joint[j] != 0:
+            ankle_rate += da * da
+            ankle_lim += beyond
         dev[deviation_group[j]] = dev[deviation_group[j]] + wp.abs(x - default_pose[j])
     val[ACTION_RATE] = rate
     val[JOINT_ACC] = acc
     val[ENERGY] = energy
     val[JOINT_LIMITS] = lim
+    val[ANKLE_ACTION_RATE] = ankle_rate
+    val[ANKLE_LIMITS] = ankle_lim
+    val[JOINT_VEL_LIMITS] = too_fast
     val[DEVIATION_HIP] = dev[DEV_HIP]
     val[DEVIATION_ARMS] = dev[DEV_ARMS]
     val[DEVIATION_WAIST_YAW] = dev[DEV_WAIST_YAW]
@@ -168,6 +187,9 @@ def compute_rewards(
     val[FEET_TOO_FAR] = wp.max(feet - FEET_FAR, 0.0)
     val[KNEES_TOO_NEAR] = wp.max(KNEES_NEAR - knees, 0.0)
     val[KNEES_TOO_FAR] = wp.max(knees - KNEES_FAR, 0.0)
+    val[FEET_YAW] = wp.max(wp.abs(robot.foot_forward_b[w, 0][1]) - FOOT_YAW_TOLERANCE, 0.0) + wp.max(
+        wp.abs(robot.foot_forward_b[w, 1][1]) - FOOT_YAW_TOLERANCE, 0.0
+    )
     val[TERMINATION] = float(terminated[w])
 
     if has_object != 0:

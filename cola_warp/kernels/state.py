@@ -31,6 +31,8 @@ class RobotState:
     """Pelvis angular velocity, pelvis frame."""
     gravity_b: wp.array[wp.vec3]
     """Unit gravity in the pelvis frame (projected gravity)."""
+    torso_gravity_b: wp.array[wp.vec3]
+    """Unit gravity in the torso frame."""
     height: wp.array[float]
     """Pelvis height above the terrain below it, m."""
     foot_pos: wp.array2d[wp.vec3]
@@ -51,6 +53,8 @@ class RobotState:
     """1 once a foot has come within SWING_TOLERANCE of SWING_HEIGHT in its current swing (0 in contact)."""
     knee_pos: wp.array2d[wp.vec3]
     """Knee link origins (left, right), world."""
+    foot_forward_b: wp.array2d[wp.vec3]
+    """Each foot body's x axis (toes forward) in the pelvis frame."""
     grasp_pos: wp.array2d[wp.vec3]
     """Grasp points (left, right) relative to the pelvis, pelvis frame."""
     grasp_quat: wp.array2d[wp.quat]
@@ -124,11 +128,17 @@ def _gait_timers(robot: RobotState, w: int, f: int, contact: bool, new: bool, at
 
 
 @wp.func
+def _xyzw(xquat_mj: wp.quat) -> wp.quat:
+    """MuJoCo's (w, x, y, z) body orientation as a warp quaternion, normalized."""
+    return wp.normalize(wp.quat(xquat_mj[1], xquat_mj[2], xquat_mj[3], xquat_mj[0]))
+
+
+@wp.func
 def _sole_clearance(xpos: wp.vec3, xquat_mj: wp.quat, points: wp.array2d[wp.vec3], radius: wp.array2d[float],
                     f: int, ground: Ground) -> float:  # fmt: skip
     """Lowest of foot f's collider points (spheres of `radius` at `points`, in the foot body's frame) above the
     ground; xquat_mj is MuJoCo's (w, x, y, z)."""
-    rot = wp.normalize(wp.quat(xquat_mj[1], xquat_mj[2], xquat_mj[3], xquat_mj[0]))
+    rot = _xyzw(xquat_mj)
     lowest = float(1.0e6)
     for k in range(points.shape[1]):
         p = xpos + wp.quat_rotate(rot, points[f, k])
@@ -148,6 +158,7 @@ def derive_state(
     hand_bodies: wp.vec2i,
     knee_bodies: wp.vec2i,
     foot_bodies: wp.vec2i,
+    torso_body: int,
     sole_points: wp.array2d[wp.vec3],
     sole_radius: wp.array2d[float],
     obj_body: int,
@@ -171,6 +182,7 @@ def derive_state(
     robot.ang_vel_b[w] = omega_b
     robot.ang_vel[w] = wp.quat_rotate(q, omega_b)
     robot.gravity_b[w] = wp.quat_rotate_inv(q, wp.vec3(0.0, 0.0, -1.0))
+    robot.torso_gravity_b[w] = wp.quat_rotate_inv(_xyzw(xquat[w, torso_body]), wp.vec3(0.0, 0.0, -1.0))
     robot.height[w] = root[2] - ground_height(ground, root[0], root[1])
     new = fresh[w] != 0
     q_inv = wp.quat_inverse(q)
@@ -190,13 +202,12 @@ def derive_state(
         robot.foot_contact[w, f] = wp.where(contact, 1, 0)
         _gait_timers(robot, w, f, contact, new, wp.abs(h - SWING_HEIGHT) < SWING_TOLERANCE, dt)
         robot.knee_pos[w, f] = xpos[w, knee_bodies[f]]
+        robot.foot_forward_b[w, f] = wp.quat_rotate_inv(q, wp.quat_rotate(_xyzw(xquat[w, b]), wp.vec3(1.0, 0.0, 0.0)))
         robot.grasp_pos[w, f] = wp.quat_rotate_inv(q, site_xpos[w, sites[2 + f]] - root)
-        hq = xquat[w, hand_bodies[f]]
-        robot.grasp_quat[w, f] = q_inv * wp.normalize(wp.quat(hq[1], hq[2], hq[3], hq[0]))
+        robot.grasp_quat[w, f] = q_inv * _xyzw(xquat[w, hand_bodies[f]])
     if obj_body < 0:
         return
-    oq_mj = xquat[w, obj_body]
-    oq = wp.normalize(wp.quat(oq_mj[1], oq_mj[2], oq_mj[3], oq_mj[0]))
+    oq = _xyzw(xquat[w, obj_body])
     origin = xpos[w, obj_body]
     com = xipos[w, obj_body]
     if new:

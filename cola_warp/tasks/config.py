@@ -60,8 +60,11 @@ class RewardWeights:
     """Weight of every reward term (0 disables a term); each term is multiplied by the policy dt.
 
     Stage 1 follows the public COLA release's shape (Phase1RewardCfg): loose height terms, yaw tracking
-    above linear, joint deviation without the leg pitch chain, positive air time, a termination penalty.
-    The carry terms are the paper's table. The kernel's slot of every term is generated from this order."""
+    above linear, joint deviation without the leg pitch chain, positive air time, a termination penalty, the ankles'
+    extra action-rate and limit penalties. Not modelled: the release's foot contact-force terms (feet_force,
+    feet_stumble) and undesired_contacts (a body other than the feet touching the ground ends the episode here);
+    feet_height is the release's carry-stage term, used in stage 1 too. The carry terms are the paper's table.
+    The kernel's slot of every term is generated from this order."""
 
     track_lin_vel: float = 1.8
     """exp(-|v_xy - v_cmd|^2 / 0.25) in the heading frame (WBC)."""
@@ -113,6 +116,19 @@ class RewardWeights:
     """max(0.18 m - |p_left knee - p_right knee|, 0)."""
     knees_too_far: float = -1.0
     """max(|p_left knee - p_right knee| - 0.4 m, 0)."""
+    torso_orientation: float = -2.0
+    """|g_xy|^2 of the projected gravity in the torso frame (the release's body_orientation_l2 on the torso)."""
+    feet_yaw: float = -0.1
+    """Sum over feet of max(|y of the foot's forward axis in the pelvis frame| - 0.2, 0): toes turned in or out
+    (the release's feet_orientation)."""
+    ankle_action_rate: float = -0.01
+    """|a_t - a_{t-1}|^2 over the ankle pitch and roll joints, on top of action_rate (the release's
+    ankle_action_rate_l2)."""
+    ankle_limits: float = -1.0
+    """joint_limits over the ankle pitch and roll joints, on top of joint_limits (the release's ankle_pos_limits)."""
+    joint_vel_limits: float = -0.5
+    """Sum over joints of min(max(|qdot| - 0.9 qdot_max, 0), 1), rad/s, with each motor's velocity limit (the
+    release's dof_vel_limits)."""
     stand_still: float = 0.2
     """exp(-(|v|^2 + |w|^2 + mean(qdot^2) + mean(da^2)) / 0.25) while the velocity command is zero (WBC)."""
     termination: float = -200.0

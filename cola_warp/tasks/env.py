@@ -16,10 +16,13 @@ import warp as wp
 from tensordict import TensorDict
 
 from cola_warp.assets.scene import (
+    ANKLE_JOINTS,
+    DEFAULT_VELOCITY_LIMIT,
     FOOT_BODIES,
     GRASP_SITES,
     OBJECT_JOINTS,
     PALM_BODIES,
+    VELOCITY_LIMITS,
     Scene,
     build_scene,
     collider_spheres,
@@ -126,6 +129,9 @@ class ColaEnv:
             for j, name in enumerate(self.joint_names):
                 if any(f in name for f in fragments):
                     self.deviation_group[j] = group
+        self.ankle_joint = np.array([any(f in n for f in ANKLE_JOINTS) for n in self.joint_names], dtype=np.int32)
+        self.velocity_limit = np.array([next((v for f, v in VELOCITY_LIMITS.items() if f in n), DEFAULT_VELOCITY_LIMIT)
+                                        for n in self.joint_names])  # fmt: skip
         self._physics_layout(m)
         self.sites = wp.vec4i(*(_site(m, s) for s in ("left_foot", "right_foot", *GRASP_SITES)))
         self.hand_bodies = wp.vec2i(*(_body(m, b) for b in PALM_BODIES))
@@ -204,6 +210,8 @@ class ColaEnv:
         self.t_default, self.t_scale = f32(self.default_pose), f32(self.action_scale)
         self.t_deviation_group = torch.as_tensor(self.deviation_group, device=dev)
         self.t_soft_lo, self.t_soft_hi = f32(self.soft_lo), f32(self.soft_hi)
+        self.t_ankle_joint = torch.as_tensor(self.ankle_joint, device=dev)
+        self.t_velocity_limit = f32(self.velocity_limit)
         self.reward_names = RewardWeights.names()
         self.t_weights = f32(self._weights())
         self.rng = wp.zeros(n, dtype=wp.uint32, device=self.device)
@@ -242,10 +250,10 @@ class ColaEnv:
         self.t_body_geom_half_length = f32(self.body_geom_half_length)
         # derived state, by name (torch tensors `robot_<field>` / `carry_<field>`, warp structs over them)
         self.robot_state = self._struct(K_state.RobotState, "robot", {
-            "lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "height": (), "foot_pos": (2, 3),
-            "foot_vel": (2, 3), "foot_contact": (2,), "foot_clearance": (2,), "foot_height": (2,), "air_time": (2,),
-            "contact_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3), "grasp_pos": (2, 3),
-            "grasp_quat": (2, 4)})  # fmt: skip
+            "lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "torso_gravity_b": (3,),
+            "height": (), "foot_pos": (2, 3), "foot_vel": (2, 3), "foot_contact": (2,), "foot_clearance": (2,),
+            "foot_height": (2,), "air_time": (2,), "contact_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3),
+            "foot_forward_b": (2, 3), "grasp_pos": (2, 3), "grasp_quat": (2, 4)})  # fmt: skip
         self.carry_state = self._struct(K_state.CarryState, "carry", {
             "robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
             "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)})  # fmt: skip
@@ -413,8 +421,8 @@ class ColaEnv:
         n, tc = self.num_envs, cfg.terminations
         wp.launch(K_state.derive_state, n, inputs=[
             d.qpos, d.qvel, d.xpos, d.xquat, d.xipos, d.site_xpos, self.sites, self.hand_bodies, self.knee_bodies,
-            wp.vec2i(*self.foot_bodies), v["sole_points"], v["sole_radius"], self.obj_body, self.support_qvel,
-            cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"], self.robot_state,
+            wp.vec2i(*self.foot_bodies), self.torso_body, v["sole_points"], v["sole_radius"], self.obj_body,
+            self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"], self.robot_state,
             self.carry_state])  # fmt: skip
         if tc.body_contact:
             wp.launch(K_term.flag_grounded_bodies, (n, len(self.body_geoms)), inputs=[
@@ -428,8 +436,8 @@ class ColaEnv:
         wp.launch(K_rew.compute_rewards, n, inputs=[
             d.qpos, d.qvel, d.qacc, d.actuator_force, self.robot_state, self.carry_state, v["grasp_default"],
             v["grasp_quat_default"], v["goal"], v["applied"], v["ee_goal"], v["last"], v["prev"], v["default"],
-            v["deviation_group"], v["soft_lo"], v["soft_hi"], v["terminated"], v["weights"], self.dt,
-            self.has_object], outputs=[v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
+            v["deviation_group"], v["ankle_joint"], v["soft_lo"], v["soft_hi"], v["velocity_limit"], v["terminated"],
+            v["weights"], self.dt, self.has_object], outputs=[v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
         wp.launch(K_met.accumulate_metrics, n, inputs=[d.qpos, self.robot_state, self.carry_state, v["goal"],
                   self.has_object], outputs=[v["metric_sums"]])  # fmt: skip
         self._close_episodes()
