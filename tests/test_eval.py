@@ -144,6 +144,16 @@ def test_learning_curves(tmp_path):
     assert curves.first_meeting(timed, curves.STAGE1_GOALS, smooth=1) == (3, 4.0)
     assert curves.first_meeting(timed, curves.STAGE1_GOALS, smooth=2) == (6, 10.0)  # means (0.5+0.1)/2 fail
     assert curves.first_meeting(got, curves.STAGE1_GOALS) is None  # no yaw or height metric logged
+    # a resume: long episodes tracking badly, then a few iterations whose ended episodes lasted 10 steps (worlds that
+    # began near their episode's end) and tracked well in them: not a meeting, though their plain mean passes
+    err = np.array([0.5] * 6 + [0.0] * 3 + [0.5] * 6)
+    resumed = {"it": np.arange(1, 16.0), "time": np.arange(15.0), "metric_lin_vel_err": err, "metric_ang_vel_err": err,
+               "metric_height_err": np.zeros(15), "episode_length": np.where(err == 0.0, 10.0, 900.0)}  # fmt: skip
+    assert curves.trailing_mean(err, 4)[8] == 0.125  # within the yaw and linear goals
+    assert curves.first_meeting(resumed, curves.STAGE1_GOALS, smooth=4) is None
+    assert curves.first_meeting(resumed | {"episode_length": np.full(15, 900.0)}, curves.STAGE1_GOALS, smooth=4) == (
+        9, 8.0)  # fmt: skip
+    assert curves.first_meeting(timed, curves.STAGE1_GOALS, smooth=8) is None  # the window is never full
     out = tmp_path / "curves.png"
     assert main(["curves", "--run", f"wbc={run}", "--out", str(out)]) == 0
     assert out.stat().st_size > 10_000

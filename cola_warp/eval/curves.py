@@ -91,18 +91,32 @@ STAGE1_GOALS = {"metric_lin_vel_err": 0.15, "metric_ang_vel_err": 0.20, "metric_
 
 
 def first_meeting(run: dict[str, np.ndarray], goals: dict[str, float], smooth: int = 20) -> tuple[int, float] | None:
-    """(iteration, seconds since the run's first row) at which the trailing means of every goal's metric first sit
-    at or below it; None if they never do (or the run did not log them)."""
+    """(iteration, seconds since the run's first row) at which the trailing means of every goal's metric, over a full
+    window of `smooth` iterations in which episodes ended, first sit at or below it; None if they never do (or the
+    run did not log them). With `episode_length` logged, each iteration counts by the steps its episodes lasted: the
+    metrics are means over steps, and the short episodes that end just after a start or a resume (worlds begin at
+    random steps of their episodes) would otherwise pass for tracking."""
     if any(k not in run for k in goals) or "time" not in run:
         return None
+    steps = run.get("episode_length", np.ones(len(run["it"])))
     met = np.ones(len(run["it"]), dtype=bool)
     for key, bound in goals.items():
-        met &= trailing_mean(run[key], smooth) <= bound  # NaN compares False
+        rows = np.isfinite(run[key]) & np.isfinite(steps)
+        weight = np.where(rows, steps, 0.0)
+        full = _trailing_sum(rows.astype(float), smooth) >= smooth
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = _trailing_sum(np.where(rows, run[key], 0.0) * weight, smooth) / _trailing_sum(weight, smooth)
+        met &= full & (mean <= bound)  # NaN compares False
     hits = np.flatnonzero(met)
     if hits.size == 0:
         return None
     i = int(hits[0])
     return int(run["it"][i]), float(run["time"][i] - np.nanmin(run["time"]))
+
+
+def _trailing_sum(x: np.ndarray, window: int) -> np.ndarray:
+    """Sum of the last `window` entries up to each index."""
+    return np.convolve(x, np.ones(window))[: len(x)]
 
 
 def trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
