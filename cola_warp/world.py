@@ -240,13 +240,15 @@ class World:
     # -- kernels in order (uncaptured bodies, reused inside every graph) --------------------------------
     def physics(self) -> None:
         """`decimation` physics steps, each between the registered pre- and post-physics launches (e.g. the support
-        wrench before, the force it put on the object after)."""
+        wrench before, the force it put on the object after), then the body, geom and site poses of the new qpos:
+        a MuJoCo step leaves them at the qpos it started from, one physics step behind."""
         for _ in range(self.decimation):
             for launch in self.pre_physics:
                 launch()
             mjw.step(self.model, self.data)
             for launch in self.post_physics:
                 launch()
+        mjw.kinematics(self.model, self.data)
         wp.launch(_health_kernel, self.num_worlds, inputs=[self.data.qpos, self.data.qvel, self.data.overflow,
                   int(SERIOUS_OVERFLOW), self.cfg.max_speed], outputs=[self.bad], device=self.device)  # fmt: skip
 

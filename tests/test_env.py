@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 from conftest import OBJECT_NAMES, make_env
-from scipy.spatial.transform import Rotation
 
 from cola_warp.kernels import observations as K_obs
 from cola_warp.tasks.config import (
@@ -421,15 +420,11 @@ def test_release_posture_terms_on_a_posed_g1():
     second[:, env.joint_names.index("left_knee_joint")] += 0.5  # not an ankle: no ankle_action_rate
     env.step(second)
     w, dt, term = env.cfg.rewards, env.dt, K_rew.TERM
-    # body poses are those of the last physics step's kinematics, one step before qpos: qpos = qpos_then + h qvel
     m = env.scene.model
     d = mujoco.MjData(m)
-    qpos, qvel = env.world.qpos[0].numpy().astype(np.float64), env.world.qvel[0].numpy().astype(np.float64)
-    qpos_then = qpos.copy()
-    mujoco.mj_integratePos(m, qpos_then, qvel, -m.opt.timestep)
-    d.qpos[:] = qpos_then
+    d.qpos[:] = env.world.qpos[0].numpy()
     mujoco.mj_kinematics(m, d)
-    pelvis = Rotation.from_quat(qpos[[4, 5, 6, 3]]).as_matrix()  # the pelvis frame is the root's, from qpos
+    pelvis = d.xmat[m.body("pelvis").id].reshape(3, 3)
     toes_y = [(pelvis.T @ d.xmat[m.body(f"{s}_ankle_roll_link").id].reshape(3, 3)[:, 0])[1] for s in ("left", "right")]
     assert toes_y[0] > 0.3 and toes_y[1] < -0.25  # the feet really turned out
     expected = sum(max(abs(y) - 0.2, 0.0) for y in toes_y)

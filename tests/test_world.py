@@ -58,6 +58,25 @@ def test_captured_matches_uncaptured(worlds):
     torch.testing.assert_close(out[True], out[False], rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.parametrize("capture", [True, False])
+def test_body_poses_are_those_of_the_new_qpos(worlds, scene, capture):
+    """After a step every body, geom and site pose is native MuJoCo's kinematics of the world's qpos (a MuJoCo step
+    alone leaves them at the qpos it started from)."""
+    w = worlds[capture]
+    w.reset()
+    w.ctrl[:, 3] += 0.4
+    for _ in range(3):
+        w.step()
+    m, d = scene.model, mujoco.MjData(scene.model)
+    for i in range(w.num_worlds):
+        d.qpos[:] = w.qpos[i].numpy()
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(w.xpos[i].numpy(), d.xpos, atol=1e-5)
+        np.testing.assert_allclose(w.site_xpos[i].numpy(), d.site_xpos, atol=1e-5)
+        np.testing.assert_allclose(w.geom_xpos[i].numpy(), d.geom_xpos, atol=1e-5)
+    assert w.qvel.abs().max() > 0.1  # the worlds moved during the steps, so a pose one step old would differ
+
+
 def test_masked_reset(worlds):
     w = worlds[True]
     w.reset()
