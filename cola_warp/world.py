@@ -232,7 +232,7 @@ class World:
         self.qpos, self.qvel, self.ctrl, self.qacc = t(d.qpos), t(d.qvel), t(d.ctrl), t(d.qacc)
         self.xfrc_applied = t(d.xfrc_applied)
         self.xpos, self.xquat, self.cvel = t(d.xpos), t(d.xquat), t(d.cvel)
-        self.site_xpos, self.sensordata = t(d.site_xpos), t(d.sensordata)
+        self.site_xpos = t(d.site_xpos)
         self.actuator_force, self.qfrc_constraint = t(d.actuator_force), t(d.qfrc_constraint)
         self.geom_xpos, self.geom_xmat = t(d.geom_xpos), t(d.geom_xmat)
         self.bad_worlds, self.reset_mask_t = t(self.bad), t(self.reset_mask)

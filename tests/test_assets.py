@@ -363,3 +363,15 @@ def test_compile_error_is_value_error():
     body.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.1, 0, 0])
     with pytest.raises(ValueError, match="scene failed to compile"):
         _compile(spec)
+
+
+def test_the_simulated_scene_has_no_sensors(scenes):
+    """The G1 description keeps its IMU; the simulated scenes drop it (observations come from qpos and qvel), so
+    MJWarp evaluates no sensor, and no accelerometer's post-constraint pass, on any physics step."""
+    import mujoco
+
+    from cola_warp.assets.scene import G1_XML
+
+    assert mujoco.MjModel.from_xml_path(str(G1_XML)).nsensor > 0
+    for obj in (None, "box"):
+        assert scenes(obj).model.nsensor == 0, obj

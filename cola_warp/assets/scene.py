@@ -146,8 +146,10 @@ class Scene:
 
 def _robot_spec(cfg: SceneConfig) -> mujoco.MjSpec:
     spec = mujoco.MjSpec.from_file(str(G1_XML))
-    for key in list(spec.keys):
-        spec.delete(key)
+    # the description's IMU sensors go: every observation is read from qpos and qvel, and MJWarp would evaluate them
+    # on every physics step (the accelerometer alone adds a post-constraint pass over the bodies and contacts)
+    for item in [*spec.keys, *spec.sensors]:
+        spec.delete(item)
     spec.option.timestep = cfg.timestep
     spec.option.iterations = cfg.solver_iterations
     spec.option.ls_iterations = 10
