@@ -122,11 +122,5 @@ def _trailing_sum(x: np.ndarray, window: int) -> np.ndarray:
 def trailing_mean(x: np.ndarray, window: int) -> np.ndarray:
     """Mean of the last `window` finite values up to each index (NaN before the first finite one)."""
     finite = np.isfinite(x)
-    sums = np.cumsum(np.where(finite, x, 0.0))
-    counts = np.cumsum(finite)
-
-    def lagged(a: np.ndarray) -> np.ndarray:  # a[i - window], 0 before the start
-        return np.concatenate([np.zeros(window), a])[: len(a)]
-
-    n = counts - lagged(counts)
-    return np.where(n > 0, (sums - lagged(sums)) / np.maximum(n, 1), math.nan)
+    n = _trailing_sum(finite.astype(float), window)
+    return np.where(n > 0, _trailing_sum(np.where(finite, x, 0.0), window) / np.maximum(n, 1), math.nan)

@@ -165,7 +165,9 @@ def compute_rewards(
     in_contact = int(0)
     mode_time = wp.vec2(0.0)
     swing_gap = wp.vec2(0.0)
+    toes_out = float(0.0)
     for f in range(2):
+        toes_out += wp.max(wp.abs(robot.foot_forward_b[w, f][1]) - FOOT_YAW_TOLERANCE, 0.0)
         if robot.foot_contact[w, f] != 0:
             fv = robot.foot_vel[w, f]
             slip += fv[0] * fv[0] + fv[1] * fv[1]
@@ -176,6 +178,7 @@ def compute_rewards(
         if robot.swing_reached[w, f] == 0:
             swing_gap[f] = wp.abs(robot.foot_height[w, f] - SWING_HEIGHT)
     val[FEET_SLIP] = slip
+    val[FEET_YAW] = toes_out
     if in_contact == 1 and steps_asked:
         val[FEET_AIR_TIME] = wp.min(wp.min(mode_time[0], mode_time[1]), AIR_TIME_CAP)
     if swing_asked:
@@ -187,9 +190,6 @@ def compute_rewards(
     val[FEET_TOO_FAR] = wp.max(feet - FEET_FAR, 0.0)
     val[KNEES_TOO_NEAR] = wp.max(KNEES_NEAR - knees, 0.0)
     val[KNEES_TOO_FAR] = wp.max(knees - KNEES_FAR, 0.0)
-    val[FEET_YAW] = wp.max(wp.abs(robot.foot_forward_b[w, 0][1]) - FOOT_YAW_TOLERANCE, 0.0) + wp.max(
-        wp.abs(robot.foot_forward_b[w, 1][1]) - FOOT_YAW_TOLERANCE, 0.0
-    )
     val[TERMINATION] = float(terminated[w])
 
     if has_object != 0:
