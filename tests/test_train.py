@@ -452,3 +452,22 @@ def test_bad_input_is_one_line_and_exit_2(tool, argv, chain, bad_files, tmp_path
     assert code == 2, err
     assert len(err.splitlines()) == 1 and err.startswith("error: "), err
     assert "Traceback" not in err
+
+
+def test_reset_action_std_on_resume(chain, tmp_path, capsys):
+    """--reset-action-std sets every joint's std of the resumed policy (its mean untouched: the first iteration's
+    rollout explores around the same actions); it needs --resume and a positive value."""
+    run = tmp_path / "wbc"
+    base = torch.load(latest(chain["wbc"]), weights_only=False)["actor_state_dict"]
+    args = [*COMMON, "--max-iterations", "3", "--save-interval", "100", "--max-seconds", "1e-6"]
+    assert main(["wbc", *args, "--run-dir", str(run), "--resume", str(latest(chain["wbc"])),
+                 "--reset-action-std", "0.37"]) == 0  # fmt: skip
+    assert "action std reset to 0.37 on every joint" in capsys.readouterr().out
+    saved = torch.load(latest(run), weights_only=False)["actor_state_dict"]
+    # one PPO update moved the std from 0.37 by at most a few Adam steps of the (restarted, floor) rate
+    assert torch.allclose(saved["distribution.std_param"], torch.full((29,), 0.37), atol=1e-3)
+    assert not torch.allclose(base["distribution.std_param"], torch.full((29,), 0.37), atol=1e-2)
+    assert main(["wbc", *COMMON, "--run-dir", str(tmp_path / "x"), "--reset-action-std", "0.3"]) == 2
+    assert "needs --resume" in capsys.readouterr().err
+    assert main(["wbc", *COMMON, "--run-dir", str(tmp_path / "y"), "--reset-action-std", "0"]) == 2
+    assert "must be positive" in capsys.readouterr().err

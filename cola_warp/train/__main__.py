@@ -41,6 +41,8 @@ def _parser() -> argparse.ArgumentParser:
             default=None,
             help="stop after the iteration that passes this many seconds of training, saving it",
         )
+        s.add_argument("--reset-action-std", type=float, default=None,
+                       help="PPO, with --resume: set the policy's action std to this on every joint")  # fmt: skip
         s.add_argument("--learning-rate", type=float, default=1e-3, help="PPO's initial (or fixed) rate")
         s.add_argument(
             "--lr-schedule",
@@ -96,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
                       history=args.history, seed=args.seed, base=args.base, baseline=args.baseline,
                       save_interval=args.save_interval, torch_compile=args.torch_compile, tf32=args.tf32,
                       learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
-                      max_seconds=args.max_seconds)  # fmt: skip
+                      max_seconds=args.max_seconds, reset_action_std=args.reset_action_std)  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)

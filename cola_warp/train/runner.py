@@ -82,6 +82,16 @@ class _Checkpointing:
             levels = np.random.choice(levels, env.num_envs)
         env.set_terrain_levels(np.clip(levels, 0, env.tiles.levels - 1))
 
+    def reset_action_std(self, std: float) -> None:
+        """Every joint's action std set to `std` (the policy's mean untouched)."""
+        dist = self.alg.actor.distribution
+        with torch.no_grad():
+            if dist.std_type == "scalar":
+                dist.std_param.fill_(std)
+            else:
+                dist.log_std_param.fill_(float(np.log(std)))
+        print(f"[{self.layout['stage']}] action std reset to {std:g} on every joint", flush=True)
+
     def _restart_adaptive_rate(self) -> None:
         """Fresh Adam moments make the first steps sign steps of the full rate (at 1e-3 they moved a trained
         policy by a KL of 11 in one iteration); from the floor the KL-driven rate climbs back (x1.5 a mini-batch)
@@ -228,9 +238,13 @@ def train(a: TrainArgs, run_dir: str | Path | None, resume: str | None = None, r
     `progress.jsonl` after the resumed checkpoint are dropped); returns the final checkpoint path.
 
     `rrd_every` > 0 logs world 0's rollout to `rollout_<it>.rrd` in the run folder every that many iterations."""
+    if a.reset_action_std is not None and not resume:
+        raise ValueError("--reset-action-std resets a resumed policy's std: it needs --resume")
     runner, _ = build(a, run_dir, rrd_every, rrd_seconds)
     if resume:
         runner.load_resume(resume)
+    if a.reset_action_std is not None:
+        runner.reset_action_std(a.reset_action_std)
     done = runner.current_learning_iteration
     remaining = a.max_iterations - done
     if remaining < 1:

@@ -53,11 +53,18 @@ class TrainArgs:
     """PPO: "adaptive" (rsl-rl's KL-driven rate, desired KL 0.01) or "fixed" (`learning_rate` throughout)."""
     max_seconds: float | None = None
     """Stop after the iteration that passes this many seconds of training and save it (wall-clock-limited jobs)."""
+    reset_action_std: float | None = None
+    """PPO, on resume: set the policy's action std to this on every joint (re-opens a converged policy's
+    exploration, and takes back noise grown on joints that hardly matter); None keeps the checkpoint's."""
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "max_iterations", "save_interval", "steps_per_env"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
+        if self.reset_action_std is not None and not self.reset_action_std > 0:
+            raise ValueError(f"reset-action-std must be positive, got {self.reset_action_std}")
+        if self.reset_action_std is not None and self.stage == "student":
+            raise ValueError("reset-action-std is for the PPO stages (the student is distilled, not explored)")
         if self.max_seconds is not None and not self.max_seconds > 0:
             raise ValueError(f"max-seconds must be positive, got {self.max_seconds}")
         if not self.learning_rate > 0:
