@@ -9,7 +9,7 @@ import torch
 from cola_warp.eval import carry, sweeps
 from cola_warp.eval.__main__ import main
 from cola_warp.eval.wbc import evaluate_tracking
-from cola_warp.tasks.config import PushConfig, RandomizationConfig, stage_config
+from cola_warp.tasks.config import PushConfig, RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import zero_policy
 
@@ -51,7 +51,7 @@ def test_wbc_eval_reads_a_known_error():
     """Held at its reset pose, the robot's errors are the commands' own sizes, worked out here from the goals the
     env drew (physics at decimation 1, so that the held state barely moves within a step)."""
     env = ColaEnv(stage_config("wbc", num_envs=4, seed=3, decimation=1, pushes=PushConfig(max_force=0.0),
-                               randomization=RandomizationConfig.off()))  # fmt: skip
+                               randomization=RandomizationConfig.off(), resets=ResetConfig()))  # fmt: skip
     hold, goals = Holder(env), []
 
     def policy(obs):

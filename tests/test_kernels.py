@@ -15,6 +15,8 @@ from cola_warp.kernels import terminations as K_term
 
 DEV = "cpu"
 RNG = np.random.default_rng(0)
+NO_SCALE = wp.vec2(1.0, 1.0)
+"""randomize_robot's joint scale switched off."""
 
 
 def arr(x, dtype=float):
@@ -187,8 +189,8 @@ def test_observation_noise_and_root_reset():
     qpos = arr(identity_qpos(n, 36))
     q0 = qpos.numpy().copy()
     qv = wp.zeros((n, 35), dtype=float, device=DEV)
-    wp.launch(K_reset.randomize_robot, n, inputs=[arr(np.ones(n), wp.int32), rng, 0.0, 29, wp.vec3(0.5, np.pi, 0.5),
-              qpos, qv, wp.zeros(n, dtype=wp.int32, device=DEV)], device=DEV)  # fmt: skip
+    wp.launch(K_reset.randomize_robot, n, inputs=[arr(np.ones(n), wp.int32), rng, 0.0, NO_SCALE, 0.0, 29,
+              wp.vec3(0.5, np.pi, 0.5), qpos, qv, wp.zeros(n, dtype=wp.int32, device=DEV)], device=DEV)  # fmt: skip
     q = qpos.numpy()
     assert np.all(np.abs(q[:, :2] - q0[:, :2]) <= 0.5 + 1e-6) and np.ptp(q[:, 0]) > 0
     np.testing.assert_allclose(q[:, 2], q0[:, 2])
@@ -265,8 +267,8 @@ def test_draws_within_a_kernel_are_independent():
     qpos = arr(q0)
     rng = wp.zeros(n, dtype=wp.uint32, device=DEV)
     wp.launch(K_cmd.init_rng, n, inputs=[3], outputs=[rng], device=DEV)
-    wp.launch(K_reset.randomize_robot, n, inputs=[arr(np.ones(n), wp.int32), rng, 0.05, 29, wp.vec3(0.0), qpos,
-              wp.zeros((n, 35), dtype=float, device=DEV),
+    wp.launch(K_reset.randomize_robot, n, inputs=[arr(np.ones(n), wp.int32), rng, 0.05, NO_SCALE, 0.0, 29,
+              wp.vec3(0.0), qpos, wp.zeros((n, 35), dtype=float, device=DEV),
               wp.zeros(n, dtype=wp.int32, device=DEV)], device=DEV)  # fmt: skip
     noise = qpos.numpy()[:, 7:] - q0[:, 7:]
     assert len(np.unique(np.round(noise[0], 6))) == 29
@@ -341,7 +343,7 @@ def test_randomize_robot_and_push():
     wp.launch(K_cmd.init_rng, n, inputs=[3], outputs=[rng], device=DEV)
     fresh = wp.zeros(n, dtype=wp.int32, device=DEV)
     mask = np.array([1, 0, 1, 0], np.int32)
-    wp.launch(K_reset.randomize_robot, n, inputs=[arr(mask, wp.int32), rng, 0.05, 29, wp.vec3(0.0), qpos,
+    wp.launch(K_reset.randomize_robot, n, inputs=[arr(mask, wp.int32), rng, 0.05, NO_SCALE, 0.0, 29, wp.vec3(0.0), qpos,
               wp.zeros((n, 35), dtype=float, device=DEV), fresh], device=DEV)  # fmt: skip
     q = qpos.numpy()
     np.testing.assert_array_equal(fresh.numpy(), mask)
@@ -355,6 +357,33 @@ def test_randomize_robot_and_push():
     assert np.all(np.abs(x[:, [1, 3], :3]) <= 20.0) and np.any(x[:, [1, 3], :3] != 0)
     np.testing.assert_array_equal(x[:, [0, 2, 4]], 0.0)
     np.testing.assert_array_equal(x[:, :, 3:], 0.0)
+
+
+def test_randomize_robot_scales_the_keyframe_joints():
+    """The release's reset_joints_by_scale: each joint of the keyframe times its own factor in the range (joints at
+    zero stay at zero), different per world and joint, the same again from the same seed; the root untouched."""
+    n, nq = 64, 36
+    q0 = identity_qpos(n, nq)
+    q0[:, 7:] = rand(29, lo=-1.0, hi=1.0)
+    q0[:, 7 + 5] = 0.0  # a joint whose keyframe value is zero
+
+    def draw(seed: int) -> np.ndarray:
+        qpos, rng = arr(q0), wp.zeros(n, dtype=wp.uint32, device=DEV)
+        wp.launch(K_cmd.init_rng, n, inputs=[seed], outputs=[rng], device=DEV)
+        wp.launch(K_reset.randomize_robot, n, inputs=[arr(np.ones(n), wp.int32), rng, 0.0, wp.vec2(0.5, 1.5), 0.0, 29,
+                  wp.vec3(0.0), qpos, wp.zeros((n, 35), dtype=float, device=DEV),
+                  wp.zeros(n, dtype=wp.int32, device=DEV)], device=DEV)  # fmt: skip
+        return qpos.numpy()
+
+    q = draw(3)
+    factor = np.divide(q[:, 7:], q0[:, 7:], out=np.ones_like(q[:, 7:]), where=q0[:, 7:] != 0)
+    assert np.all(factor >= 0.5 - 1e-6) and np.all(factor <= 1.5 + 1e-6)
+    assert factor.min() < 0.6 and factor.max() > 1.4  # the whole range is used
+    assert len(np.unique(factor[:, 0])) == n and len(np.unique(factor[0, np.arange(29) != 5])) == 28
+    np.testing.assert_array_equal(q[:, 7 + 5], 0.0)
+    np.testing.assert_array_equal(q[:, :7], q0[:, :7])
+    np.testing.assert_array_equal(draw(3), q)
+    assert np.any(draw(4) != q)
 
 
 # -- statistics --------------------------------------------------------------------------------------------

@@ -283,14 +283,18 @@ def test_compute_rewards():
     q = quat_xyzw(n)
     qpos = qpos_with(q, n, 7 + j)
     qvel, qacc, tau = rand(n, 6 + j), rand(n, 6 + j) * 10, rand(n, j) * 20
+    contact = RNG.integers(0, 2, (n, 2))
+    contact[2] = [1, 0]  # world 2: single stance under a turn-only command, which earns air time (the release's gate)
     robot, r = struct(K_state.RobotState, ROBOT, n, {"grasp_quat": quat_xyzw(2 * n).reshape(n, 2, 4),
-                                                     "height": rand(n, lo=0.4, hi=0.9)})  # fmt: skip
+                                                     "height": rand(n, lo=0.4, hi=0.9),
+                                                     "foot_contact": contact})  # fmt: skip
     carry, c = struct(K_state.CarryState, CARRY, n)
     gd, gqd = rand(2, 3), quat_xyzw(2)
     goal = rand(n, 4)
     goal[:, 3] = rand(n, lo=0.45, hi=0.9)
     goal[1, :3] = 0.0  # a standing command
     applied = rand(n, 4)
+    goal[2, :3] = applied[2, :3] = [0.03, -0.02, 0.8]
     ee_q = quat_xyzw(2 * n).reshape(n, 2, 4)
     ee = np.concatenate([rand(n, 2, 3) * 0.1, ee_q], axis=2)
     last, prev, default = rand(n, j), rand(n, j), rand(j)
@@ -333,7 +337,7 @@ def test_compute_rewards():
         val["ankle_action_rate"] = ((last - prev) ** 2 * ankle).sum(1)
         val["joint_vel_limits"] = np.clip(np.abs(qvel[:, 6:]) - 0.9 * vmax, 0.0, 1.0).sum(1)
         val["joint_acc"] = (qacc[:, 6:] ** 2).sum(1)
-        val["energy"] = np.abs(tau * qvel[:, 6:]).sum(1)
+        val["energy"] = np.linalg.norm(tau * qvel[:, 6:], axis=1)
         x = qpos[:, 7:]
         beyond = np.maximum(lo - x, 0) + np.maximum(x - hi, 0)
         val["joint_limits"], val["ankle_limits"] = beyond.sum(1), (beyond * ankle).sum(1)
@@ -344,14 +348,15 @@ def test_compute_rewards():
         motion = (v**2).sum(1) + (r["ang_vel_b"] ** 2).sum(1) + ((qvel[:, 6:] ** 2).sum(1) + val["action_rate"]) / j
         val["stand_still"] = np.where(still, np.exp(-motion / 0.25), 0.0)
         contact = r["foot_contact"].astype(bool)
-        val["feet_slip"] = ((r["foot_vel"][..., :2] ** 2).sum(2) * contact).sum(1)
+        val["feet_slip"] = (np.linalg.norm(r["foot_vel"][..., :2], axis=2) * contact).sum(1)
         cmd = applied if has_object else goal
         speed = np.linalg.norm(cmd[:, :2], axis=1)
         mode_time = np.where(contact, r["contact_time"], r["air_time"])
         single = contact.sum(1) == 1
-        val["feet_air_time"] = np.where(single & (speed > 0.1), np.minimum(mode_time.min(1), 0.4), 0.0)
+        moving = speed + np.abs(cmd[:, 2]) > 0.1
+        val["feet_air_time"] = np.where(single & moving, np.minimum(mode_time.min(1), 0.4), 0.0)
         gap = np.where(r["swing_reached"] == 1, 0.0, np.abs(r["foot_height"] - K_state.SWING_HEIGHT))
-        val["feet_height"] = np.where(speed + np.abs(cmd[:, 2]) > 0.1, np.maximum(gap.min(1) - 0.02, 0), 0.0)
+        val["feet_height"] = np.where(moving, np.maximum(gap.min(1) - 0.02, 0), 0.0)
         val["fly"] = (contact.sum(1) == 0).astype(float)
         feet = np.linalg.norm(r["foot_pos"][:, 0] - r["foot_pos"][:, 1], axis=1)
         knees = np.linalg.norm(r["knee_pos"][:, 0] - r["knee_pos"][:, 1], axis=1)
@@ -369,6 +374,7 @@ def test_compute_rewards():
             val["end_height"] = np.abs(c["human_end"][:, 2] - c["robot_end"][:, 2])
             val["support_force"] = np.linalg.norm(c["force"][:, :2], axis=1)
         got = terms.numpy()
+        assert got[2, K_rew.TERM["feet_air_time"]] != 0.0
         for name in RewardWeights.names():
             k = K_rew.TERM[name]
             np.testing.assert_allclose(got[:, k], val[name] * weights[k] * dt, rtol=2e-4, atol=1e-6, err_msg=name)

@@ -1,6 +1,7 @@
 """The tiled terrain: heights as MuJoCo has them, spawns above the ground, the curriculum's level rule."""
 
 import dataclasses
+import itertools
 
 import mujoco
 import numpy as np
@@ -15,7 +16,7 @@ from cola_warp.assets.terrain import TILE_TYPES
 from cola_warp.kernels import common as K_common
 from cola_warp.kernels import curriculum as K_cur
 from cola_warp.kernels import terminations as K_term
-from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
+from cola_warp.tasks.config import WBC_RESETS, RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 
 DEV = "cpu"
@@ -69,12 +70,16 @@ def test_heights_are_mujocos(tiles):
     assert np.tan(0.4) == pytest.approx(rise[: n // 4].mean(), rel=1e-6)
 
 
+@pytest.mark.parametrize("scaled", [False, True], ids=["keyframe", "scaled-joints"])
 @pytest.mark.parametrize("terrain", ["tiles", *TILE_TYPES[1:]])
-def test_robot_spawns_above_the_ground_on_every_tile(terrain):
-    """Worlds reset onto tiles of every level: the feet are on the ground and nothing of the robot is inside it."""
+def test_robot_spawns_above_the_ground_on_every_tile(terrain, scaled):
+    """Worlds reset onto tiles of every level: the feet are on the ground and nothing of the robot is inside it;
+    with stage 1's scaled joints (0.5-1.5 x the keyframe) the root is raised so that the feet start at most the
+    raise plus the shortest scaled leg's lift above it (the longest scaled leg touches)."""
     levels = 4
     rz = dataclasses.replace(RandomizationConfig.off(), root_position=0.5, root_yaw=np.pi)
-    cfg = stage_config("wbc", terrain=terrain, num_envs=8, randomization=rz, resets=ResetConfig(joint_noise=0.0))
+    resets = WBC_RESETS if scaled else ResetConfig(joint_noise=0.0)
+    cfg = stage_config("wbc", terrain=terrain, num_envs=8, randomization=rz, resets=resets)
     cfg = dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, terrain_levels=levels))
     env = ColaEnv(cfg)
     env.set_terrain_levels(np.arange(8) % levels)  # resets every world onto its tile of that level
@@ -91,7 +96,7 @@ def test_robot_spawns_above_the_ground_on_every_tile(terrain):
         depth = [c.dist for c in d.contact[: d.ncon] if c.geom1 in robot or c.geom2 in robot]
         assert not depth or min(depth) > -0.002, (terrain, w, min(depth))
         lowest = min(lowest_point(m, d, g) - grid.height_at(*d.geom_xpos[g][:2]) for g in foot_geoms(m))
-        assert abs(lowest) < 0.01, (terrain, w, lowest)
+        assert -0.002 < lowest < (0.06 if scaled else 0.01), (terrain, w, lowest)
         clear = min(lowest_point(m, d, g) - grid.height_at(*d.geom_xpos[g][:2]) for g in env.body_geoms)
         assert clear > 0.01, (terrain, w, clear)  # the rest of the robot (not colliding with the terrain) is clear
 
@@ -238,3 +243,26 @@ def test_buffers_hold_robots_collapsing_on_every_tile(stage):
         assert not ((geoms == floor).sum(axis=1) == 1).any()  # (0, 0): a slot MJWarp counted but left unwritten
     assert falls > 0 and overflows == 0
     assert 0 < peak_rows < env.world.njmax
+
+
+def test_scaled_reset_lift_is_the_deepest_scaled_leg():
+    """Straightening the legs (hip pitch, knee and ankle pitch at 0.5 x the keyframe) lowers the soles by more than
+    a centimetre, as native MuJoCo's kinematics gives it; the reset's raise is at least that and no more than the
+    deepest sole over a fine grid of factors."""
+    env = ColaEnv(stage_config("wbc", num_envs=2))
+    m = env.scene.model
+    d = mujoco.MjData(m)
+
+    def lowest(factors: tuple[float, float, float]) -> float:
+        d.qpos[:] = m.key_qpos[0]
+        for side in ("left", "right"):
+            for joint, f in zip(("hip_pitch", "knee", "ankle_pitch"), factors, strict=True):
+                d.qpos[m.joint(f"{side}_{joint}_joint").qposadr[0]] *= f
+        mujoco.mj_kinematics(m, d)
+        return min(lowest_point(m, d, g) for g in foot_geoms(m))
+
+    key = lowest((1.0, 1.0, 1.0))
+    straight = key - lowest((0.5, 0.5, 0.5))
+    deepest = max(key - lowest(f) for f in itertools.product(np.linspace(0.5, 1.5, 5), repeat=3))
+    assert straight > 0.01
+    assert straight - 1e-4 <= env.reset_lift <= deepest + 1e-4

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from cola_warp.tasks.config import CommandConfig, PushConfig, RandomizationConfig, stage_config
+from cola_warp.tasks.config import CommandConfig, PushConfig, RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
 
@@ -48,9 +48,11 @@ def command_kinds(goal: torch.Tensor) -> torch.Tensor:
 
 
 def wbc_env(num_envs: int, device: str, seed: int, history: int | None = None) -> ColaEnv:
-    """The stage-1 env as evaluated: the training command table, nominal physics, no pushes, no noise or delay."""
+    """The stage-1 env as evaluated: the training command table, nominal physics, no pushes, no noise or delay,
+    starts at the keyframe with ± 0.05 rad joint noise (not the training's scaled joints)."""
     return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed,
-                                pushes=PushConfig(max_force=0.0), randomization=RandomizationConfig.off()))  # fmt: skip
+                                pushes=PushConfig(max_force=0.0), randomization=RandomizationConfig.off(),
+                                resets=ResetConfig()))  # fmt: skip
 
 
 @torch.inference_mode()

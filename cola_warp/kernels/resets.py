@@ -15,19 +15,26 @@ def randomize_robot(
     mask: wp.array[wp.int32],
     rng: wp.array[wp.uint32],
     joint_noise: float,
+    joint_scale: wp.vec2,
+    lift: float,
     num_joints: int,
     root: wp.vec3,
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
     fresh: wp.array[wp.int32],
 ):
-    """Joint noise; root = (± x/y offset m, ± yaw rad, ± linear and angular velocity per component) about the
-    keyframe (which is level and heads +x)."""
+    """Each keyframe joint times a factor in joint_scale ((1, 1): none; joints at zero stay there), the root
+    raised by `lift` (m, so that no scaled leg starts in the ground), plus joint noise; root = (± x/y offset m,
+    ± yaw rad, ± linear and angular velocity per component) about the keyframe (which is level and heads +x)."""
     w = wp.tid()
     fresh[w] = mask[w]
     if mask[w] == 0:
         return
+    scaled = joint_scale[0] != 1.0 or joint_scale[1] != 1.0
+    qpos[w, 2] = qpos[w, 2] + lift
     for j in range(num_joints):
+        if scaled:
+            qpos[w, 7 + j] = qpos[w, 7 + j] * uniform(rng, w, joint_scale[0], joint_scale[1])
         qpos[w, 7 + j] = qpos[w, 7 + j] + uniform(rng, w, -joint_noise, joint_noise)
     if root[0] > 0.0 or root[1] > 0.0 or root[2] > 0.0:
         qpos[w, 0] = qpos[w, 0] + uniform(rng, w, -root[0], root[0])

@@ -19,7 +19,7 @@ HEIGHT_DEADBAND = 0.02
 HEIGHT_SCALE = 0.0625  # (0.25)^2, the release's std of its height and EE terms
 TRACK_SCALE = 0.25  # (0.5)^2, the release's std of its velocity tracking
 AIR_TIME_CAP = 0.4
-MOVING_COMMAND = 0.1  # a command above this asks for steps (m/s; rad/s added for the swing-height term)
+MOVING_COMMAND = 0.1  # |v_xy| + |w_z| of a command above this asks for steps (m/s and rad/s, as the release adds them)
 FEET_NEAR, FEET_FAR, KNEES_NEAR, KNEES_FAR = 0.2, 0.42, 0.18, 0.4  # the release's phase-1 distances, m
 FOOT_YAW_TOLERANCE = 0.2  # |y| of a foot's forward axis (pelvis frame) allowed before feet_yaw counts
 VELOCITY_SOFT_RATIO = 0.9  # joint speeds beyond this share of the motor's limit are penalized
@@ -118,7 +118,7 @@ def compute_rewards(
     rate = float(0.0)
     ankle_rate = float(0.0)
     acc = float(0.0)
-    energy = float(0.0)
+    power2 = float(0.0)
     lim = float(0.0)
     ankle_lim = float(0.0)
     too_fast = float(0.0)
@@ -131,7 +131,8 @@ def compute_rewards(
         acc += qacc[w, 6 + j] * qacc[w, 6 + j]
         qd = qvel[w, 6 + j]
         qd2 += qd * qd
-        energy += wp.abs(actuator_force[w, j] * qd)
+        power = actuator_force[w, j] * qd
+        power2 += power * power
         too_fast += wp.clamp(wp.abs(qd) - VELOCITY_SOFT_RATIO * velocity_limit[j], 0.0, 1.0)
         x = qpos[w, 7 + j]
         beyond = wp.max(soft_lo[j] - x, 0.0) + wp.max(x - soft_hi[j], 0.0)
@@ -142,7 +143,7 @@ def compute_rewards(
         dev[deviation_group[j]] = dev[deviation_group[j]] + wp.abs(x - default_pose[j])
     val[ACTION_RATE] = rate
     val[JOINT_ACC] = acc
-    val[ENERGY] = energy
+    val[ENERGY] = wp.sqrt(power2)
     val[JOINT_LIMITS] = lim
     val[ANKLE_ACTION_RATE] = ankle_rate
     val[ANKLE_LIMITS] = ankle_lim
@@ -159,8 +160,7 @@ def compute_rewards(
     cmd = wp.vec3(goal[w, 0], goal[w, 1], goal[w, 2])
     if has_object != 0:
         cmd = wp.vec3(applied[w, 0], applied[w, 1], applied[w, 2])
-    steps_asked = wp.length(wp.vec2(cmd[0], cmd[1])) > MOVING_COMMAND
-    swing_asked = wp.length(wp.vec2(cmd[0], cmd[1])) + wp.abs(cmd[2]) > MOVING_COMMAND
+    steps_asked = wp.length(wp.vec2(cmd[0], cmd[1])) + wp.abs(cmd[2]) > MOVING_COMMAND
     slip = float(0.0)
     in_contact = int(0)
     mode_time = wp.vec2(0.0)
@@ -170,7 +170,7 @@ def compute_rewards(
         toes_out += wp.max(wp.abs(robot.foot_forward_b[w, f][1]) - FOOT_YAW_TOLERANCE, 0.0)
         if robot.foot_contact[w, f] != 0:
             fv = robot.foot_vel[w, f]
-            slip += fv[0] * fv[0] + fv[1] * fv[1]
+            slip += wp.length(wp.vec2(fv[0], fv[1]))
             in_contact += 1
             mode_time[f] = robot.contact_time[w, f]
         else:
@@ -181,7 +181,7 @@ def compute_rewards(
     val[FEET_YAW] = toes_out
     if in_contact == 1 and steps_asked:
         val[FEET_AIR_TIME] = wp.min(wp.min(mode_time[0], mode_time[1]), AIR_TIME_CAP)
-    if swing_asked:
+    if steps_asked:
         val[FEET_HEIGHT] = wp.max(wp.min(swing_gap[0], swing_gap[1]) - SWING_TOLERANCE, 0.0)
     val[FLY] = wp.where(in_contact == 0, 1.0, 0.0)
     feet = wp.length(robot.foot_pos[w, 0] - robot.foot_pos[w, 1])

@@ -89,7 +89,7 @@ class RewardWeights:
     joint_acc: float = -2.5e-7
     """|qacc|^2 over the robot joints."""
     energy: float = -1e-3
-    """Sum over joints of |tau * qdot|, W."""
+    """Euclidean norm over joints of the mechanical powers tau * qdot, W (the release's energy term)."""
     joint_limits: float = -1.0
     """Sum of how far joints are beyond 90 % of their range, rad."""
     deviation_hip: float = -0.15
@@ -99,10 +99,11 @@ class RewardWeights:
     deviation_waist_yaw: float = -0.1
     """L1 deviation of waist yaw, rad (hip pitch, knee, ankle and shoulder roll are free: squats are allowed)."""
     feet_slip: float = -0.25
-    """Sum over feet in contact of |v_foot,xy|^2."""
+    """Sum over feet in contact of |v_foot,xy|, m/s (the release's feet_slide: the speed, not its square)."""
     feet_air_time: float = 0.18
     """In single stance, min over feet of the time in its current mode (air or contact), capped at 0.4 s, while
-    commanded to move (|v_xy| > 0.1): Isaac Lab's feet_air_time_positive_biped, as the release uses it."""
+    commanded to move (|v_xy| + |w_z| > 0.1, turning included): Isaac Lab's feet_air_time_positive_biped, as the
+    release uses it."""
     feet_height: float = -0.5
     """While commanded to move: min over feet not yet at swing height this swing of |h_foot - 0.093 m|, less
     0.02 m (the release's penalty_feet_height, for the foot site instead of the ankle link)."""
@@ -246,11 +247,28 @@ class ResetConfig:
 
     joint_noise: float = 0.05
     """Uniform noise added to every robot joint of the carry keyframe, ± rad."""
+    joint_scale: Range | None = None
+    """Each keyframe joint times a factor drawn in this range, per joint, before the noise (joints at zero stay
+    there); None: off. Stage 1 uses the release's reset_joints_by_scale (0.5, 1.5)."""
     randomize_object: bool = True
     """Draw object mass and length per world within the object's ranges."""
     object_mass_range: Range | None = None
     """Replaces every object's mass range (multiplicative; e.g. (1.5, 1.5) for the evaluation's heavy objects), also
     when `randomize_object` is off (which then keeps only the length nominal)."""
+
+    def __post_init__(self) -> None:
+        if self.joint_noise < 0:
+            raise ValueError(f"resets.joint_noise must not be negative, got {self.joint_noise}")
+        for name in ("joint_scale", "object_mass_range"):
+            r = getattr(self, name)
+            if r is not None:
+                _check_range(f"resets.{name}", r)
+                if r[0] < 0:
+                    raise ValueError(f"resets.{name} must not be negative, got {r}")
+
+
+WBC_RESETS = ResetConfig(joint_noise=0.0, joint_scale=(0.5, 1.5))
+"""Stage 1 starts as the release's phase 1 does: every keyframe joint scaled by 0.5-1.5, no additive noise."""
 
 
 @dataclass(frozen=True)
@@ -400,6 +418,7 @@ class TaskConfig:
 def wbc_config(terrain: str = "flat", **overrides) -> TaskConfig:
     """Stage 1: the G1 alone, WBC command table, on flat ground or a tiled terrain."""
     overrides.setdefault("scene", SceneConfig(object=None, terrain=terrain))
+    overrides.setdefault("resets", WBC_RESETS)
     return TaskConfig(**overrides)
 
 

@@ -7,6 +7,7 @@ commands → observation frames → history rings. Every array is allocated once
 views of the warp arrays (or the other way round), so rsl-rl reads the env's memory directly.
 """
 
+import itertools
 from collections.abc import Callable
 
 import mujoco
@@ -82,6 +83,37 @@ def _sole_points(model: mujoco.MjModel, bodies: list[int]) -> tuple[np.ndarray, 
     return np.stack([p for p, _ in feet]), np.stack([r for _, r in feet])
 
 
+def _lowest_sole_point(
+    model: mujoco.MjModel, qpos: np.ndarray, bodies: list[int], points: np.ndarray, radii: np.ndarray
+) -> float:
+    """z of the lowest point of the feet's collider spheres at `qpos` (native MuJoCo kinematics)."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(model, d)
+    return min(float((d.xpos[b] + points[f] @ d.xmat[b].reshape(3, 3).T)[:, 2].min() - radii[f].max())
+               for f, b in enumerate(bodies))  # fmt: skip
+
+
+def scaled_reset_lift(
+    model: mujoco.MjModel, scale: tuple[float, float], bodies: list[int], points: np.ndarray, radii: np.ndarray
+) -> float:
+    """How far a reset that scales the keyframe's joints must raise the root so that no foot starts inside the
+    ground, m: the deepest sole point over every combination of the scale's two ends on the leg joints the keyframe
+    bends (both legs alike), against the keyframe's own lowest point."""
+    key = model.key_qpos[0]
+    bent = {side: [model.jnt_qposadr[j] for j in range(model.njnt) if model.joint(j).name.startswith(side)
+                   and any(f in model.joint(j).name for f in ("hip", "knee", "ankle"))
+                   and key[model.jnt_qposadr[j]] != 0.0] for side in ("left_", "right_")}  # fmt: skip
+    ground = _lowest_sole_point(model, key, bodies, points, radii)
+    lowest = ground
+    for ends in itertools.product(scale, repeat=len(bent["left_"])):
+        q = key.copy()
+        for adr in bent.values():
+            q[adr] = key[adr] * np.asarray(ends)
+        lowest = min(lowest, _lowest_sole_point(model, q, bodies, points, radii))
+    return ground - lowest
+
+
 class ColaEnv:
     """Batched env over `cfg.num_envs` worlds. `step(actions)` → (obs TensorDict, reward, done, extras)."""
 
@@ -138,6 +170,9 @@ class ColaEnv:
         self.knee_bodies = wp.vec2i(_body(m, "left_knee_link"), _body(m, "right_knee_link"))
         self.foot_bodies = [_body(m, b) for b in FOOT_BODIES]
         self.sole_points, self.sole_radius = _sole_points(m, self.foot_bodies)
+        scale = cfg.resets.joint_scale
+        self.reset_lift = 0.0 if scale is None else scaled_reset_lift(m, scale, self.foot_bodies, self.sole_points,
+                                                                      self.sole_radius)  # fmt: skip
         robot = m.body_rootid[m.geom_bodyid] == _body(m, "pelvis")
         feet = np.isin(m.geom_bodyid, self.foot_bodies)
         self.body_geoms = np.flatnonzero(robot & ~feet & (m.geom_contype != 0)).astype(np.int32)
@@ -390,8 +425,9 @@ class ColaEnv:
         cfg, v, d, m = self.cfg, self.wv, self.world.data, self.world.model
         rz = cfg.randomization
         root = wp.vec3(rz.root_position, rz.root_yaw, rz.root_velocity) if not self.has_object else wp.vec3(0.0)
-        wp.launch(K_reset.randomize_robot, self.num_envs, inputs=[mask, self.rng, cfg.resets.joint_noise,
-                  NUM_JOINTS, root, d.qpos, d.qvel, v["fresh"]])  # fmt: skip
+        scale = wp.vec2(*(cfg.resets.joint_scale or (1.0, 1.0)))
+        wp.launch(K_reset.randomize_robot, self.num_envs, inputs=[mask, self.rng, cfg.resets.joint_noise, scale,
+                  self.reset_lift, NUM_JOINTS, root, d.qpos, d.qvel, v["fresh"]])  # fmt: skip
         wp.launch(K_rand.draw_delays, self.num_envs, inputs=[mask, self.rng, rz.action_delay, v["delay"]])
         if rz.physics:
             wp.launch(K_rand.randomize_physics, self.num_envs, inputs=[
