@@ -83,6 +83,11 @@ def _sole_points(model: mujoco.MjModel, bodies: list[int]) -> tuple[np.ndarray, 
     return np.stack([p for p, _ in feet]), np.stack([r for _, r in feet])
 
 
+def _by_name_fragment(names: list[str], values: dict[str, float], default: float) -> np.ndarray:
+    """Per joint name, the value of the first fragment of `values` found in it, else `default`."""
+    return np.array([next((v for f, v in values.items() if f in n), default) for n in names], dtype=np.float64)
+
+
 def _lowest_sole_point(
     model: mujoco.MjModel, qpos: np.ndarray, bodies: list[int], points: np.ndarray, radii: np.ndarray
 ) -> float:
@@ -156,14 +161,11 @@ class ColaEnv:
         rng = m.jnt_range[1 : 1 + NUM_JOINTS]
         mid, half = rng.mean(1), (rng[:, 1] - rng[:, 0]) / 2
         self.soft_lo, self.soft_hi = mid - 0.9 * half, mid + 0.9 * half
-        self.deviation_group = np.zeros(NUM_JOINTS, dtype=np.int32)
-        for group, fragments in DEVIATION_GROUPS.items():
-            for j, name in enumerate(self.joint_names):
-                if any(f in name for f in fragments):
-                    self.deviation_group[j] = group
-        self.ankle_joint = np.array([any(f in n for f in ANKLE_JOINTS) for n in self.joint_names], dtype=np.int32)
-        self.velocity_limit = np.array([next((v for f, v in VELOCITY_LIMITS.items() if f in n), DEFAULT_VELOCITY_LIMIT)
-                                        for n in self.joint_names])  # fmt: skip
+        names = self.joint_names
+        group_of = {f: group for group, fragments in DEVIATION_GROUPS.items() for f in fragments}
+        self.deviation_group = _by_name_fragment(names, group_of, 0).astype(np.int32)
+        self.ankle_joint = _by_name_fragment(names, dict.fromkeys(ANKLE_JOINTS, 1), 0).astype(np.int32)
+        self.velocity_limit = _by_name_fragment(names, VELOCITY_LIMITS, DEFAULT_VELOCITY_LIMIT)
         self._physics_layout(m)
         self.sites = wp.vec4i(*(_site(m, s) for s in ("left_foot", "right_foot", *GRASP_SITES)))
         self.hand_bodies = wp.vec2i(*(_body(m, b) for b in PALM_BODIES))
