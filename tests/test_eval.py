@@ -1,5 +1,6 @@
 """The evaluation harness: determinism, known errors read back, the sweeps' onset detection, plots written."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -8,7 +9,7 @@ import torch
 
 from cola_warp.eval import carry, sweeps
 from cola_warp.eval.__main__ import main
-from cola_warp.eval.wbc import evaluate_tracking
+from cola_warp.eval.wbc import PROBE_COMMANDS, PROBE_HEIGHT, evaluate_tracking, gait_probe, probe_commands, wbc_env
 from cola_warp.tasks.config import PushConfig, RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import zero_policy
@@ -164,3 +165,32 @@ def test_learning_curves(tmp_path):
     for bad in ("empty.jsonl", "text.jsonl", "missing"):
         with pytest.raises(ValueError):
             curves.read_progress(tmp_path / bad)
+
+
+def test_gait_probe_reads_a_lifted_leg_and_a_held_velocity():
+    """The probe's env only ever commands its fixed command. A robot whose left hip pitches -0.8 rad and knee bends
+    1.2 rad stands on its right foot for the first 0.4 s (before it tips): single stance on every counted step and
+    the left foot's lowest point over 2 cm off the floor; held still it neither lifts a foot nor moves; held moving
+    forward at 0.3 m/s it reads 0.3 m/s."""
+    env = wbc_env(2, "cpu", seed=0, commands=probe_commands((0.6, 0.0, 0.0)))
+    lift = torch.zeros(2, 29)
+    for joint, delta in (("left_hip_pitch_joint", -0.8), ("left_knee_joint", 1.2)):
+        j = env.joint_names.index(joint)
+        lift[:, j] = delta / float(env.action_scale[j])
+    r = gait_probe(env, lambda obs: lift, seconds=0.4, settle=0.2)
+    assert torch.allclose(env.t_goal, torch.tensor([0.6, 0.0, 0.0, PROBE_HEIGHT]).expand(2, 4))
+    assert r.single_stance == 1.0 and 0.02 < r.foot_lift < 0.25 and r.falls == 0
+    held = gait_probe(env, Holder(env), seconds=1.0, settle=0.2)
+    assert held.single_stance == 0.0 and held.foot_lift < 0.005 and abs(held.vx) < 0.02
+    moving = Holder(env, go=lambda: True, speed=0.3)
+    assert gait_probe(env, moving, seconds=1.0, settle=0.2).vx == pytest.approx(0.3, abs=0.01)
+
+
+def test_wbc_cli_probe_writes_every_fixed_command(tmp_path, capsys):
+    out = tmp_path / "wbc.json"
+    assert main(["wbc", "--checkpoint", str(WBC), "--num-envs", "2", "--seconds", "0.2", "--probe",
+                 "--json", str(out)]) == 0  # fmt: skip
+    probe = json.loads(out.read_text())["probe"]
+    assert list(probe) == list(PROBE_COMMANDS)
+    assert all(0.0 <= r["single_stance"] <= 1.0 and r["falls"] >= 0 for r in probe.values())
+    assert "| fixed command |" in capsys.readouterr().out

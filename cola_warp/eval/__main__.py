@@ -18,7 +18,15 @@ import warp as wp
 from cola_warp.assets.objects import OBJECTS
 from cola_warp.cli import OneLineParser
 from cola_warp.eval import carry, curves, sweeps
-from cola_warp.eval.wbc import evaluate_tracking, reference, wbc_env
+from cola_warp.eval.wbc import (
+    PROBE_COMMANDS,
+    PROBE_HEIGHT,
+    evaluate_tracking,
+    gait_probe,
+    probe_commands,
+    reference,
+    wbc_env,
+)
 from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
 
 
@@ -28,6 +36,8 @@ def _parser() -> OneLineParser:
     w = sub.add_parser("wbc", help="stage-1 command tracking and survival, against a robot that stands still")
     w.add_argument("--checkpoint", required=True, help="WBC rsl-rl checkpoint (.pt) or its ONNX export")
     w.add_argument("--seconds", type=float, default=None, help="default: one episode (20 s)")
+    w.add_argument("--probe", action="store_true",
+                   help="also hold a few fixed commands for 5 s each: velocity, single stance, foot lift")  # fmt: skip
     c = sub.add_parser("carry", help="the paper's carry table over the fixed scenario set")
     c.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
     c.add_argument("--objects", nargs="+", choices=list(OBJECTS), default=list(OBJECTS))
@@ -122,8 +132,25 @@ def _wbc(args) -> int:
         cells = " | ".join(f"{r[k]:.3f}" for k in ("lin_vel_err", "ang_vel_err", "height_err"))
         print(f"| {kind} | {r['share']:.2f} | {cells} |")
     print(f"{result.worlds} worlds, {result.seconds:g} s, seed {args.seed}, deterministic (actor mean), no pushes")
+    if args.probe:
+        rows["probe"] = _probe(args, layout)
     _write(args.json, rows)
     return 0
+
+
+def _probe(args, layout: dict | None) -> dict:
+    print("\n| fixed command | vx (m/s) | vy (m/s) | yaw rate (rad/s) | single stance | foot lift (m) | falls |")
+    print("|---|---|---|---|---|---|---|")
+    out = {}
+    for name, command in PROBE_COMMANDS.items():
+        env = wbc_env(args.num_envs, args.device, args.seed, layout["history"] if layout else None,
+                      commands=probe_commands(command))  # fmt: skip
+        r = gait_probe(env, load_policy(args.checkpoint, env, "wbc")[0])
+        print(f"| {name} | {r.vx:+.3f} | {r.vy:+.3f} | {r.wz:+.3f} | {r.single_stance:.1%} | {r.foot_lift:.3f} | "
+              f"{r.falls} |")  # fmt: skip
+        out[name] = asdict(r)
+    print(f"{args.num_envs} worlds per command, 5 s each (the first second not counted), height {PROBE_HEIGHT} m")
+    return out
 
 
 def _carry(args) -> int:

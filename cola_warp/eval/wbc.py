@@ -47,12 +47,73 @@ def command_kinds(goal: torch.Tensor) -> torch.Tensor:
                         (h >= 0.6) & (h < 0.75), h >= 0.75], dim=1)  # fmt: skip
 
 
-def wbc_env(num_envs: int, device: str, seed: int, history: int | None = None) -> ColaEnv:
-    """The stage-1 env as evaluated: the training command table, nominal physics, no pushes, no noise or delay,
-    starts at the keyframe with ± 0.05 rad joint noise (not the training's scaled joints)."""
+def wbc_env(num_envs: int, device: str, seed: int, history: int | None = None,
+            commands: CommandConfig | None = None) -> ColaEnv:  # fmt: skip
+    """The stage-1 env as evaluated: the training command table (or `commands`), nominal physics, no pushes, no
+    noise or delay, starts at the keyframe with ± 0.05 rad joint noise (not the training's scaled joints)."""
     return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed,
                                 pushes=PushConfig(max_force=0.0), randomization=RandomizationConfig.off(),
-                                resets=ResetConfig()))  # fmt: skip
+                                resets=ResetConfig(), commands=commands or CommandConfig()))  # fmt: skip
+
+
+PROBE_COMMANDS = {"forward 0.6 m/s": (0.6, 0.0, 0.0), "backward 0.4 m/s": (-0.4, 0.0, 0.0),
+                  "lateral 0.4 m/s": (0.0, 0.4, 0.0), "turn 1.0 rad/s": (0.0, 0.0, 1.0),
+                  "stand": (0.0, 0.0, 0.0)}  # fmt: skip
+"""The gait probe's fixed commands (vx, vy heading frame, wz)."""
+PROBE_HEIGHT = 0.75
+"""The gait probe's pelvis height command, m."""
+
+
+@dataclass(frozen=True)
+class GaitProbe:
+    """One fixed command held for a whole rollout: what the robot does with it, after the first `settle` seconds."""
+
+    vx: float
+    """Mean forward velocity (heading frame) of the alive worlds, m/s."""
+    vy: float
+    """Mean lateral velocity, m/s."""
+    wz: float
+    """Mean yaw rate, rad/s."""
+    single_stance: float
+    """Share of alive world-steps with exactly one foot in contact."""
+    foot_lift: float
+    """Highest any foot's lowest collider point rose above the ground, m."""
+    falls: int
+    """Worlds whose episode ended in a failure."""
+
+
+def probe_commands(command: tuple[float, float, float]) -> CommandConfig:
+    """A command table that only ever draws `command` (height PROBE_HEIGHT, EE goals at the default grasp)."""
+    vx, vy, wz = command
+    standing = 1.0 if command == (0.0, 0.0, 0.0) else 0.0
+    return CommandConfig(vx=(vx, vx), vy=(vy, vy), wz=(wz, wz), height=(PROBE_HEIGHT, PROBE_HEIGHT),
+                         standing_fraction=standing, ee_cube=0.0, ee_cone=0.0)  # fmt: skip
+
+
+@torch.inference_mode()
+def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float = 1.0) -> GaitProbe:
+    """Rolls every world for `seconds` from a fresh reset under the env's (fixed) command; see `GaitProbe`."""
+    steps, first = int(round(seconds / env.dt)), int(round(settle / env.dt))
+    obs = env.reset()
+    alive = torch.ones(env.num_envs, dtype=torch.bool, device=env.torch_device)
+    vel = torch.zeros(3, device=env.torch_device)
+    live_steps, single, lift = 0, 0, 0.0
+    for i in range(steps):
+        obs, _, done, _ = env.step(policy(obs))
+        alive &= ~(done.bool() & ~env.t_truncated.bool())
+        if i < first:
+            continue
+        yaw = _yaw(env.world.qpos[:, 3:7])
+        v, c, s = env.t_robot_lin_vel, torch.cos(yaw), torch.sin(yaw)
+        head = torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], env.t_robot_ang_vel[:, 2]], 1)
+        vel += head[alive].sum(dim=0)
+        live_steps += int(alive.sum())
+        single += int(((env.t_robot_foot_contact.sum(dim=1) == 1) & alive).sum())
+        if alive.any():
+            lift = max(lift, float(env.t_robot_foot_clearance[alive].max()))
+    mean = (vel / max(live_steps, 1)).tolist()
+    return GaitProbe(*mean, single_stance=single / max(live_steps, 1), foot_lift=lift,
+                     falls=int((~alive).sum()))  # fmt: skip
 
 
 @torch.inference_mode()
