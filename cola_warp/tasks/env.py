@@ -95,7 +95,7 @@ def _lowest_sole_point(
     d = mujoco.MjData(model)
     d.qpos[:] = qpos
     mujoco.mj_kinematics(model, d)
-    return min(float((d.xpos[b] + points[f] @ d.xmat[b].reshape(3, 3).T)[:, 2].min() - radii[f].max())
+    return min(float(((d.xpos[b] + points[f] @ d.xmat[b].reshape(3, 3).T)[:, 2] - radii[f]).min())
                for f, b in enumerate(bodies))  # fmt: skip
 
 
