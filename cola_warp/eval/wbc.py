@@ -103,9 +103,7 @@ def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float
         alive &= ~(done.bool() & ~env.t_truncated.bool())
         if i < first:
             continue
-        yaw = _yaw(env.world.qpos[:, 3:7])
-        v, c, s = env.t_robot_lin_vel, torch.cos(yaw), torch.sin(yaw)
-        head = torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], env.t_robot_ang_vel[:, 2]], 1)
+        head = torch.cat([heading_velocity(env), env.t_robot_ang_vel[:, 2:3]], dim=1)
         vel += head[alive].sum(dim=0)
         live_steps += int(alive.sum())
         single += int(((env.t_robot_foot_contact.sum(dim=1) == 1) & alive).sum())
@@ -131,10 +129,7 @@ def evaluate_tracking(env: ColaEnv, policy: Policy, seconds: float | None = None
         obs, _, done, _ = env.step(policy(obs))
         failed = done.bool() & ~env.t_truncated.bool()
         alive &= ~failed
-        yaw = _yaw(env.world.qpos[:, 3:7])
-        v = env.t_robot_lin_vel
-        c, s = torch.cos(yaw), torch.sin(yaw)
-        v_head = torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], dim=1)
+        v_head = heading_velocity(env)
         errs = torch.stack([(v_head - goal[:, :2]).norm(dim=1), (env.t_robot_ang_vel[:, 2] - goal[:, 2]).abs(),
                             (env.t_robot_height - goal[:, 3]).abs()])  # fmt: skip
         live = alive & ~done.bool()
@@ -165,6 +160,13 @@ def reference(commands: CommandConfig, nominal_height: float) -> TrackingResult:
     vy = np.linspace(*commands.vy, 201)
     lin = moving * float(np.hypot(*np.meshgrid(vx, vy)).mean())
     return TrackingResult(lin, yaw, height, survival=1.0, worlds=0, seconds=0.0)
+
+
+def heading_velocity(env: ColaEnv) -> torch.Tensor:
+    """(n, 2) planar pelvis velocity of every world in its heading frame (forward, left), m/s."""
+    yaw = _yaw(env.world.qpos[:, 3:7])
+    v, c, s = env.t_robot_lin_vel, torch.cos(yaw), torch.sin(yaw)
+    return torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], dim=1)
 
 
 def _yaw(q: torch.Tensor) -> torch.Tensor:
