@@ -252,7 +252,8 @@ def test_slope_terrain():
 def test_sole_colliders_bound_the_foot_capsules():
     """The "box" foot is the box around the reference's seven capsules (they lie inside it), "spheres" are four
     spheres of their radius inside that box's bottom corners, "capsules" keeps them: the same lowest point, the
-    same masses. The feet meet the heightfield; no other robot geom does."""
+    same masses. The feet meet the heightfield; no other robot geom does. Sphere feet show that box, colliding with
+    nothing."""
     scenes = {c: build_scene(SceneConfig(object=None, terrain="tiles", terrain_levels=2, foot_collider=c))
               for c in ("spheres", "box", "capsules")}  # fmt: skip
     for collider, count in (("spheres", 8), ("box", 2), ("capsules", 14)):
@@ -286,6 +287,10 @@ def test_sole_colliders_bound_the_foot_capsules():
         np.testing.assert_allclose(corners.min(0)[:2] - r, box.pos[:2] - box.size[:2], atol=1e-9)
         np.testing.assert_allclose(corners.max(0)[:2] + r, box.pos[:2] + box.size[:2], atol=1e-9)
         np.testing.assert_allclose(corners[:, 2] - r, box.pos[2] - box.size[2], atol=1e-9)
+        plate = spheres.geom(f"{side}_sole_visual")
+        np.testing.assert_allclose(plate.pos, box.pos, atol=1e-12)
+        np.testing.assert_allclose(plate.size, box.size, atol=1e-12)
+        assert plate.contype == 0 and plate.conaffinity == 0
 
 
 def _upright(scene, xy: tuple[float, float] = (0.0, 0.0)) -> tuple[mujoco.MjModel, mujoco.MjData]:

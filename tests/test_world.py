@@ -210,7 +210,7 @@ def test_only_the_floor_under_the_tiles_is_left_out_of_the_buffers():
         grounds = np.flatnonzero(m.body_weldid[m.geom_bodyid] == 0)
         assert [m.geom(int(g)).name for g in planes_under_terrain(m, grounds)] == left_out
     m = build_scene(SceneConfig(object=None, terrain="tiles")).model
-    soles = sum(1 for g in range(m.ngeom) if "sole" in m.geom(g).name)
+    soles = sum(1 for g in range(m.ngeom) if "sole" in m.geom(g).name and m.geom_contype[g])
     nconmax, njmax = buffer_sizes(m)
     assert nconmax == HFIELD_CONTACTS * soles
     assert njmax == 4 * nconmax + constraint_rows_without_contacts(m)

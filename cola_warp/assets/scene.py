@@ -189,7 +189,8 @@ def _sole_box(model: mujoco.MjModel, foot: int) -> tuple[np.ndarray, np.ndarray]
 def _set_feet(spec: mujoco.MjSpec, robot: mujoco.MjModel, collider: str) -> None:
     """Feet meet the heightfield too; "box" and "spheres" swap each foot's capsules for the box bounding them or
     for spheres of the capsules' radius at that box's bottom corners (the same sole outline, friction and lowest
-    point)."""
+    point). Sphere feet also get that box as a geom that collides with nothing, so that renders and Rerun show a
+    sole rather than four dots."""
     for name in FOOT_BODIES:
         body = spec.body(name)
         capsules = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_CAPSULE and g.contype]
@@ -210,6 +211,8 @@ def _set_feet(spec: mujoco.MjSpec, robot: mujoco.MjModel, collider: str) -> None
                 corner = centre + np.array([sx * (half[0] - r), sy * (half[1] - r), r - half[2]])
                 body.add_geom(name=f"{side}_sole{i}_collision", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[r, 0, 0],
                               pos=corner, **style)  # fmt: skip
+            body.add_geom(name=f"{side}_sole_visual", type=mujoco.mjtGeom.mjGEOM_BOX, size=half, pos=centre,
+                          contype=0, conaffinity=0, density=0.0, group=first.group, rgba=first.rgba)  # fmt: skip
         for g in capsules:
             spec.delete(g)
 
