@@ -291,6 +291,12 @@ def test_sole_colliders_bound_the_foot_capsules():
         np.testing.assert_allclose(plate.pos, box.pos, atol=1e-12)
         np.testing.assert_allclose(plate.size, box.size, atol=1e-12)
         assert plate.contype == 0 and plate.conaffinity == 0
+    d = mujoco.MjData(spheres)  # standing at the keyframe, the soles touch the ground and the plates do not
+    mujoco.mj_resetDataKeyframe(spheres, d, 0)
+    mujoco.mj_forward(spheres, d)
+    touching = {spheres.geom(int(g)).name for g in d.contact.geom.ravel()[: 2 * d.ncon]}
+    assert not {"left_sole_visual", "right_sole_visual"} & touching
+    assert {"left_sole0_collision", "right_sole0_collision"} <= touching  # the heels (the toes rest within 1 mm)
 
 
 def _upright(scene, xy: tuple[float, float] = (0.0, 0.0)) -> tuple[mujoco.MjModel, mujoco.MjData]:
