@@ -194,3 +194,16 @@ def test_wbc_cli_probe_writes_every_fixed_command(tmp_path, capsys):
     assert list(probe) == list(PROBE_COMMANDS)
     assert all(0.0 <= r["single_stance"] <= 1.0 and r["falls"] >= 0 for r in probe.values())
     assert "| fixed command |" in capsys.readouterr().out
+
+
+def test_wbc_cli_defaults_to_the_shipped_policy(capsys, monkeypatch):
+    """Without --checkpoint `eval wbc` runs the package's stage-1 export, and says so; with none shipped it asks
+    for one."""
+    import cola_warp.eval.__main__ as cli
+
+    assert main(["wbc", "--num-envs", "1", "--seconds", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "the shipped" in out and "wbc.onnx" in out
+    monkeypatch.setattr(cli, "shipped_policy", lambda stage: None)
+    assert main(["wbc", "--num-envs", "1", "--seconds", "0.1"]) == 2
+    assert "--checkpoint" in capsys.readouterr().err

@@ -471,3 +471,32 @@ def test_reset_action_std_on_resume(chain, tmp_path, capsys):
     assert "needs --resume" in capsys.readouterr().err
     assert main(["wbc", *COMMON, "--run-dir", str(tmp_path / "y"), "--reset-action-std", "0"]) == 2
     assert "must be positive" in capsys.readouterr().err
+
+
+def test_export_of_a_slim_stage1_checkpoint_reads_its_recorded_layout(chain, tmp_path, capsys):
+    """A slim stage-1 checkpoint away from its run folder (the form kept in git) exports from the layout recorded
+    in it, and its ONNX gives the actor's actions; a carry stage's still needs the run folder; a name must be a
+    file stem."""
+    import onnxruntime as ort
+
+    from cola_warp.eval.wbc import wbc_env
+    from cola_warp.viz.policy import load_pt
+
+    slim = tmp_path / "git" / "latest.pt"
+    slim.parent.mkdir()
+    assert main(["slim", str(latest(chain["wbc"])), "--out", str(slim)]) == 0
+    assert main(["export", str(slim), "--out", str(tmp_path / "out"), "--name", "wbc"]) == 0
+    meta = json.loads((tmp_path / "out" / "wbc.json").read_text())
+    assert (meta["stage"], meta["history"], meta["iteration"]) == ("wbc", 10, 1)
+    env = wbc_env(3, "cpu", 0)
+    expected = load_pt(slim, env, "wbc")(env.obs)
+    sess = ort.InferenceSession(str(tmp_path / "out" / "wbc.onnx"), providers=["CPUExecutionProvider"])
+    got = sess.run(None, {"obs": env.obs["policy"].numpy()})[0]
+    np.testing.assert_allclose(got, expected.numpy(), atol=1e-5)
+    teacher = tmp_path / "git" / "teacher.pt"
+    assert main(["slim", str(latest(chain["teacher"])), "--out", str(teacher)]) == 0
+    capsys.readouterr()
+    assert main(["export", str(teacher), "--out", str(tmp_path / "out")]) == 2
+    assert "run folder" in capsys.readouterr().err
+    assert main(["export", str(slim), "--out", str(tmp_path / "out"), "--name", "a/b"]) == 2
+    assert "file stem" in capsys.readouterr().err

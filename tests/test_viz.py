@@ -156,3 +156,41 @@ def test_training_checkpoint_runs(tmp_path: Path) -> None:
     onnx_path = export_checkpoint(path, tmp_path / "export")[1]
     code = main(["--checkpoint", str(onnx_path), "--seconds", "0.04", "--num-worlds", "1", "--save", str(rrd)])
     assert code == 0
+
+
+def test_shipped_policy_is_the_stages_own_onnx(tmp_path: Path) -> None:
+    """viz and eval default to the ONNX export named after the stage; another stage's policy is never taken."""
+    from cola_warp.viz.policy import shipped_policy
+
+    assert shipped_policy("wbc", tmp_path / "missing") is None
+    for name in ("wbc.onnx", "wbc.pt", "wbc.json", "teacher_box.onnx"):
+        (tmp_path / name).write_bytes(b"")
+    assert shipped_policy("wbc", tmp_path) == tmp_path / "wbc.onnx"
+    assert shipped_policy("teacher", tmp_path) == tmp_path / "teacher_box.onnx"
+    assert shipped_policy("student", tmp_path) is None
+
+
+def test_the_shipped_stage1_policy_fits_todays_model() -> None:
+    """The package's stage-1 export was made for this robot and env: its metadata's joints, default pose, gains,
+    action scale, control period and observation width are the env's, and its ONNX and TorchScript files give the
+    same actions."""
+    from cola_warp.eval.wbc import wbc_env
+    from cola_warp.viz.policy import POLICY_DIR, load_policy, shipped_policy
+
+    path = shipped_policy("wbc")
+    assert path == POLICY_DIR / "wbc.onnx"
+    meta = json.loads(path.with_suffix(".json").read_text())
+    env = wbc_env(2, "cpu", 0, meta["history"])
+    m = env.scene.model
+    assert meta["stage"] == "wbc" and meta["joint_names"] == env.joint_names
+    np.testing.assert_allclose(meta["default_pose"], env.default_pose, atol=1e-12)
+    np.testing.assert_allclose(meta["kp"], m.actuator_gainprm[:, 0], atol=1e-9)
+    np.testing.assert_allclose(meta["kd"], -m.actuator_biasprm[:, 2], atol=1e-9)
+    np.testing.assert_allclose(meta["action_scale"], env.action_scale, atol=1e-9)
+    assert meta["policy_dt"] == pytest.approx(env.dt) and meta["obs_dims"]["policy"] == env.obs["policy"].shape[1]
+    policy, description = load_policy(None, env, "wbc")
+    assert str(path) in description
+    actions = policy(env.obs)
+    jit = torch.jit.load(str(path.with_suffix(".pt")))
+    torch.testing.assert_close(actions, jit(env.obs["policy"]), atol=1e-5, rtol=1e-5)
+    assert torch.isfinite(actions).all() and actions.abs().max() > 0.01

@@ -27,14 +27,15 @@ from cola_warp.eval.wbc import (
     reference,
     wbc_env,
 )
-from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
+from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy, shipped_policy
 
 
 def _parser() -> OneLineParser:
     p = OneLineParser(prog="python -m cola_warp.eval", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     w = sub.add_parser("wbc", help="stage-1 command tracking and survival, against a robot that stands still")
-    w.add_argument("--checkpoint", required=True, help="WBC rsl-rl checkpoint (.pt) or its ONNX export")
+    w.add_argument("--checkpoint", default=None,
+                   help="WBC rsl-rl checkpoint (.pt) or its ONNX export (default: the shipped policy)")  # fmt: skip
     w.add_argument("--seconds", type=float, default=None, help="default: one episode (20 s)")
     w.add_argument("--probe", action="store_true",
                    help="also hold a few fixed commands for 5 s each: velocity, single stance, foot lift")  # fmt: skip
@@ -116,6 +117,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _wbc(args) -> int:
+    if args.checkpoint is None:
+        args.checkpoint = shipped_policy("wbc")
+        if args.checkpoint is None:
+            return _fail("no stage-1 policy ships with this package: pass --checkpoint")
+        print(f"policy: the shipped {args.checkpoint}")
     layout = checkpoint_layout(args.checkpoint)
     env = wbc_env(args.num_envs, args.device, args.seed, layout["history"] if layout else None)
     policy, _ = load_policy(args.checkpoint, env, "wbc")

@@ -64,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
     e = sub.add_parser("export", help="export a checkpoint to ONNX and TorchScript with metadata")
     e.add_argument("checkpoint")
     e.add_argument("--out", default=None, help="folder (default: next to the checkpoint)")
+    e.add_argument("--name", default="policy", help="file stem of the three files (e.g. wbc, to ship as the stage's)")
     return p
 
 
@@ -74,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "export":
             from cola_warp.train.export import export_checkpoint
 
-            for path in export_checkpoint(args.checkpoint, args.out):
+            for path in export_checkpoint(args.checkpoint, args.out, args.name):
                 print(path)
             return 0
         if args.command == "slim":

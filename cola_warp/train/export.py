@@ -12,20 +12,28 @@ from cola_warp.train.runner import build
 from cola_warp.train.stages import TrainArgs
 
 
-def _args_of(checkpoint: Path) -> TrainArgs:
+def _args_of(checkpoint: Path, ckpt: dict) -> TrainArgs:
+    """The run's arguments from the run folder's config.json; for a stage-1 checkpoint without one (a slim copy
+    kept in git), from the layout recorded in it (the carry stages also need their base checkpoints)."""
     cfg = checkpoint.parent / "config.json"
-    if not cfg.exists():
-        raise FileNotFoundError(f"{cfg} not found: export needs the run folder the checkpoint was written in")
-    saved = json.loads(cfg.read_text())["args"]
-    known = {f.name for f in fields(TrainArgs)}
-    return TrainArgs(**{k: v for k, v in saved.items() if k in known} | {"num_envs": 1, "device": "cpu"})
+    one_cpu_world = {"num_envs": 1, "device": "cpu"}
+    if cfg.exists():
+        saved = json.loads(cfg.read_text())["args"]
+        known = {f.name for f in fields(TrainArgs)}
+        return TrainArgs(**{k: v for k, v in saved.items() if k in known} | one_cpu_world)
+    layout = ckpt["infos"]["layout"]
+    if layout["stage"] != "wbc":
+        raise FileNotFoundError(f"{cfg} not found: exporting a {layout['stage']} checkpoint needs the run folder it "
+                                "was written in")  # fmt: skip
+    return TrainArgs(stage="wbc", history=layout["history"], **one_cpu_world)
 
 
-def metadata(env, args: TrainArgs, obs_groups: list[str]) -> dict:
-    """Joint names, default pose, gains, action scale, observation layout, history, mode."""
+def metadata(env, args: TrainArgs, obs_groups: list[str], iteration: int | None = None) -> dict:
+    """Joint names, default pose, gains, action scale, observation layout, history, mode, training iteration."""
     m = env.scene.model
     return {
         "stage": args.stage, "mode": args.mode, "history": args.history_len, "object": args.object,
+        "iteration": iteration,
         "joint_names": env.joint_names, "default_pose": env.default_pose.tolist(),
         "kp": m.actuator_gainprm[:, 0].tolist(), "kd": (-m.actuator_biasprm[:, 2]).tolist(),
         "action_scale": env.action_scale.tolist(), "policy_dt": env.dt,
@@ -33,23 +41,25 @@ def metadata(env, args: TrainArgs, obs_groups: list[str]) -> dict:
     }  # fmt: skip
 
 
-def export_checkpoint(checkpoint: str | Path, out: str | Path | None = None) -> list[Path]:
-    """Writes policy.pt (TorchScript), policy.onnx and policy.json next to the checkpoint (or into `out`)."""
+def export_checkpoint(checkpoint: str | Path, out: str | Path | None = None, name: str = "policy") -> list[Path]:
+    """Writes <name>.pt (TorchScript), <name>.onnx and <name>.json next to the checkpoint (or into `out`)."""
+    if not name or Path(name).name != name or name in (".", ".."):
+        raise ValueError(f"export name {name!r} must be a plain file stem, not a path")
     checkpoint = Path(checkpoint)
     ckpt = read(checkpoint)
     if "infos" not in ckpt or "layout" not in (ckpt["infos"] or {}):
         raise ValueError(f"{checkpoint} is not a cola_warp checkpoint (no layout recorded)")
-    args = _args_of(checkpoint)
+    args = _args_of(checkpoint, ckpt)
     runner, env = build(args, None)
     runner.load(str(checkpoint), {"actor": True, "student": True, "teacher": True}, strict=True, map_location="cpu")
     policy = runner.alg.get_policy()
     group_key = "student" if args.stage == "student" else "actor"
     groups = runner.cfg["obs_groups"][group_key]
-    meta = metadata(env, args, groups)
+    meta = metadata(env, args, groups, ckpt.get("iter"))
     out = Path(out) if out else checkpoint.parent
     out.mkdir(parents=True, exist_ok=True)
     jit = torch.jit.script(policy.as_jit().to("cpu").eval())
-    jit_path, onnx_path, meta_path = out / "policy.pt", out / "policy.onnx", out / "policy.json"
+    jit_path, onnx_path, meta_path = out / f"{name}.pt", out / f"{name}.onnx", out / f"{name}.json"
     jit.save(str(jit_path), _extra_files={"metadata.json": json.dumps(meta)})
     onnx_model = policy.as_onnx(verbose=False).to("cpu").eval()
     torch.onnx.export(onnx_model, onnx_model.get_dummy_inputs(), str(onnx_path), input_names=["obs"],

@@ -15,7 +15,8 @@ from cola_warp.train.checkpoints import first_line, read
 Policy = Callable[[TensorDict], torch.Tensor]
 """Observations (the env's TensorDict) -> actions (num_envs, 29)."""
 POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
-"""Where shipped policies live (`cola_warp/policies/*.onnx` or `*.pt`)."""
+"""Where shipped policies live: `<stage>.onnx` (run by viz and eval), its TorchScript `<stage>.pt` and metadata
+`<stage>.json` (`python -m cola_warp.train export CKPT --out cola_warp/policies --name <stage>`)."""
 OBS_GROUPS: dict[str, tuple[tuple[str, ...], ...]] = {
     "wbc": (("policy",),),
     "teacher": (("policy", "privileged"), ("privileged", "policy"), ("policy",), ("privileged",)),
@@ -35,12 +36,10 @@ def zero_policy(env: ColaEnv) -> Policy:
 
 
 def shipped_policy(stage: str, directory: Path = POLICY_DIR) -> Path | None:
-    """The package's policy for `stage` (a file whose name mentions it, else any), or None when none ships."""
-    if not directory.is_dir():
-        return None
-    files = sorted([*directory.glob("*.onnx"), *directory.glob("*.pt")])
-    staged = [f for f in files if stage in f.stem]
-    return (staged or files or [None])[0]
+    """The package's ONNX export for `stage` (`wbc.onnx`: a file whose name mentions it), or None when none ships
+    (another stage's policy is never taken: it reads other observations)."""
+    files = sorted(directory.glob("*.onnx")) if directory.is_dir() else []
+    return next((f for f in files if stage in f.stem), None)
 
 
 def _select_groups(obs: TensorDict, width: int, stage: str) -> tuple[str, ...]:
