@@ -27,7 +27,7 @@ from cola_warp.eval.wbc import (
     reference,
     wbc_env,
 )
-from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy, shipped_policy
+from cola_warp.viz.policy import Policy, PolicyError, checkpoint_layout, load_policy, shipped_policy
 
 
 def _parser() -> OneLineParser:
@@ -123,7 +123,8 @@ def _wbc(args) -> int:
             return _fail("no stage-1 policy ships with this package: pass --checkpoint")
         print(f"policy: the shipped {args.checkpoint}")
     layout = checkpoint_layout(args.checkpoint)
-    env = wbc_env(args.num_envs, args.device, args.seed, layout["history"] if layout else None)
+    history = layout["history"] if layout else None
+    env = wbc_env(args.num_envs, args.device, args.seed, history)
     policy, _ = load_policy(args.checkpoint, env, "wbc")
     result = evaluate_tracking(env, policy, args.seconds)
     still = reference(env.cfg.commands, env.nominal_height)
@@ -139,19 +140,19 @@ def _wbc(args) -> int:
         print(f"| {kind} | {r['share']:.2f} | {cells} |")
     print(f"{result.worlds} worlds, {result.seconds:g} s, seed {args.seed}, deterministic (actor mean), no pushes")
     if args.probe:
-        rows["probe"] = _probe(args, layout)
+        rows["probe"] = _probe(args, history, policy)
     _write(args.json, rows)
     return 0
 
 
-def _probe(args, layout: dict | None) -> dict:
+def _probe(args, history: int | None, policy: Policy) -> dict:
+    """The gait probe of `policy` (loaded once: every probe env has the tracking env's layout and device)."""
     print("\n| fixed command | vx (m/s) | vy (m/s) | yaw rate (rad/s) | single stance | foot lift (m) | falls |")
     print("|---|---|---|---|---|---|---|")
     out = {}
     for name, command in PROBE_COMMANDS.items():
-        env = wbc_env(args.num_envs, args.device, args.seed, layout["history"] if layout else None,
-                      commands=probe_commands(command))  # fmt: skip
-        r = gait_probe(env, load_policy(args.checkpoint, env, "wbc")[0])
+        env = wbc_env(args.num_envs, args.device, args.seed, history, commands=probe_commands(command))
+        r = gait_probe(env, policy)
         print(f"| {name} | {r.vx:+.3f} | {r.vy:+.3f} | {r.wz:+.3f} | {r.single_stance:.1%} | {r.foot_lift:.3f} | "
               f"{r.falls} |")  # fmt: skip
         out[name] = asdict(r)

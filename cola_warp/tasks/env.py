@@ -89,10 +89,14 @@ def _by_name_fragment(names: list[str], values: dict[str, float], default: float
 
 
 def _lowest_sole_point(
-    model: mujoco.MjModel, qpos: np.ndarray, bodies: list[int], points: np.ndarray, radii: np.ndarray
+    model: mujoco.MjModel,
+    d: mujoco.MjData,
+    qpos: np.ndarray,
+    bodies: list[int],
+    points: np.ndarray,
+    radii: np.ndarray,
 ) -> float:
-    """z of the lowest point of the feet's collider spheres at `qpos` (native MuJoCo kinematics)."""
-    d = mujoco.MjData(model)
+    """z of the lowest point of the feet's collider spheres at `qpos` (native MuJoCo kinematics in `d`)."""
     d.qpos[:] = qpos
     mujoco.mj_kinematics(model, d)
     return min(float(((d.xpos[b] + points[f] @ d.xmat[b].reshape(3, 3).T)[:, 2] - radii[f]).min())
@@ -109,13 +113,14 @@ def scaled_reset_lift(
     bent = {side: [model.jnt_qposadr[j] for j in range(model.njnt) if model.joint(j).name.startswith(side)
                    and any(f in model.joint(j).name for f in ("hip", "knee", "ankle"))
                    and key[model.jnt_qposadr[j]] != 0.0] for side in ("left_", "right_")}  # fmt: skip
-    ground = _lowest_sole_point(model, key, bodies, points, radii)
+    d = mujoco.MjData(model)
+    ground = _lowest_sole_point(model, d, key, bodies, points, radii)
     lowest = ground
     for ends in itertools.product(scale, repeat=len(bent["left_"])):
         q = key.copy()
         for adr in bent.values():
             q[adr] = key[adr] * np.asarray(ends)
-        lowest = min(lowest, _lowest_sole_point(model, q, bodies, points, radii))
+        lowest = min(lowest, _lowest_sole_point(model, d, q, bodies, points, radii))
     return ground - lowest
 
 
