@@ -8,6 +8,7 @@ columns also time physics alone from snapshots of the running env: their ratio i
 """
 
 import argparse
+import itertools
 import json
 import time
 from collections.abc import Callable
@@ -202,6 +203,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--terrain", default="flat", help="ground of every scene (flat, tiles, pyramid, rough, waves)")
     p.add_argument("--foot-colliders", nargs="+", default=[SceneConfig().foot_collider], choices=FOOT_COLLIDERS,
                    help="foot collision geometry; several: each scene once per collider")  # fmt: skip
+    p.add_argument("--solver-iterations", type=int, nargs="+", default=[SceneConfig().solver_iterations],
+                   help="cap on Newton iterations a physics step; several: each scene once per cap")  # fmt: skip
     p.add_argument("--compare-randomization", action="store_true",
                    help="also time each scene with nominal physics on flat ground (and, off flat ground, randomized on "
                         "flat ground)")  # fmt: skip
@@ -225,6 +228,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     for name in ("nconmax", "njmax"):
         if getattr(args, name) is not None and getattr(args, name) < 1:
             p.error(f"--{name} must be at least 1, got {getattr(args, name)}")
+    if min(args.solver_iterations) < 1:
+        p.error(f"--solver-iterations must be at least 1, got {min(args.solver_iterations)}")
     args.buffers = {k: v for k, v in (("nconmax", args.nconmax), ("njmax", args.njmax)) if v is not None}
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     if args.fuzz:
@@ -280,18 +285,21 @@ def _policy(path: str | None, env: ColaEnv) -> Policy | None:
 
 
 def _bench_scenes(args) -> list[tuple[str, SceneConfig, bool]]:
-    """(row name, scene, randomized) for every object and foot collider asked for, with the comparisons asked for."""
+    """(row name, scene, randomized) for every object, foot collider and solver cap asked for, with the comparisons
+    asked for."""
     out = []
-    for feet in args.foot_colliders:
+    for feet, iterations in itertools.product(args.foot_colliders, args.solver_iterations):
         tag = f"/{feet}" if len(args.foot_colliders) > 1 else ""
+        tag += f"/it{iterations}" if len(args.solver_iterations) > 1 else ""
+        common = dict(foot_collider=feet, solver_iterations=iterations)
         for name in args.objects:
             obj = None if name == "none" else name
-            out.append((name + tag, SceneConfig(object=obj, terrain=args.terrain, foot_collider=feet), True))
+            out.append((name + tag, SceneConfig(object=obj, terrain=args.terrain, **common), True))
             if args.compare_object_collision and obj is not None:
-                scene = SceneConfig(object=obj, terrain=args.terrain, foot_collider=feet, object_meets_robot=False)
+                scene = SceneConfig(object=obj, terrain=args.terrain, object_meets_robot=False, **common)
                 out.append((f"{name}/floor-only{tag}", scene, True))
             if args.compare_randomization:
-                flat = SceneConfig(object=obj, foot_collider=feet)
+                flat = SceneConfig(object=obj, **common)
                 if args.terrain != "flat":  # splits the cost: terrain (this row against the first), randomization
                     out.append((f"{name}/flat{tag}", flat, True))
                 out.append((f"{name}/nominal{tag}", flat, False))
