@@ -473,6 +473,33 @@ def test_reset_action_std_on_resume(chain, tmp_path, capsys):
     assert "must be positive" in capsys.readouterr().err
 
 
+def test_action_std_is_capped(chain, tmp_path, capsys):
+    """--max-action-std is the ceiling rsl-rl clamps every joint's std to: a resumed policy whose std grew to 5
+    samples with the ceiling, and logs it."""
+    from rsl_rl.modules import GaussianDistribution
+
+    grown = torch.load(latest(chain["wbc"]), weights_only=False)
+    grown["actor_state_dict"]["distribution.std_param"][:] = 5.0
+    torch.save(grown, tmp_path / "grown.pt")
+    args = [*COMMON, "--max-iterations", "3", "--save-interval", "100", "--max-seconds", "1e-6"]
+    assert main(["wbc", *args, "--run-dir", str(tmp_path / "run"), "--resume", str(tmp_path / "grown.pt"),
+                 "--max-action-std", "0.8"]) == 0  # fmt: skip
+    logged = capsys.readouterr().out
+    saved = torch.load(latest(tmp_path / "run"), weights_only=False)
+    cfg = dict(saved["infos"]["actor_cfg"]["distribution_cfg"])
+    assert tuple(cfg.pop("class_name") and cfg["std_range"]) == (1e-6, 0.8)
+    dist = GaussianDistribution(29, **cfg)
+    dist.std_param.data.copy_(saved["actor_state_dict"]["distribution.std_param"])
+    dist.update(torch.zeros(3, 29))
+    assert torch.equal(dist.std, torch.full((3, 29), 0.8))
+    assert "std 0.80" in logged
+    assert main(["wbc", *COMMON, "--run-dir", str(tmp_path / "x"), "--max-action-std", "0"]) == 2
+    assert "must be positive" in capsys.readouterr().err
+    assert main(["wbc", *COMMON, "--run-dir", str(tmp_path / "y"), "--resume", str(tmp_path / "grown.pt"),
+                 "--reset-action-std", "0.9", "--max-action-std", "0.8"]) == 2  # fmt: skip
+    assert "above max-action-std" in capsys.readouterr().err
+
+
 def test_export_of_a_slim_stage1_checkpoint_reads_its_recorded_layout(chain, tmp_path, capsys):
     """A slim stage-1 checkpoint away from its run folder (the form kept in git) exports from the layout recorded
     in it, and its ONNX gives the actor's actions; a carry stage's still needs the run folder; a name must be a

@@ -43,6 +43,8 @@ def _parser() -> argparse.ArgumentParser:
         )
         s.add_argument("--reset-action-std", type=float, default=None,
                        help="PPO, with --resume: set the policy's action std to this on every joint")  # fmt: skip
+        s.add_argument("--max-action-std", type=float, default=TrainArgs.max_action_std,
+                       help="PPO: ceiling of every joint's action std")  # fmt: skip
         s.add_argument("--learning-rate", type=float, default=1e-3, help="PPO's initial (or fixed) rate")
         s.add_argument(
             "--lr-schedule",
@@ -99,7 +101,8 @@ def main(argv: list[str] | None = None) -> int:
                       history=args.history, seed=args.seed, base=args.base, baseline=args.baseline,
                       save_interval=args.save_interval, torch_compile=args.torch_compile, tf32=args.tf32,
                       learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
-                      max_seconds=args.max_seconds, reset_action_std=args.reset_action_std)  # fmt: skip
+                      max_seconds=args.max_seconds, reset_action_std=args.reset_action_std,
+                      max_action_std=args.max_action_std)  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)

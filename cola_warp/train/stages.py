@@ -56,6 +56,10 @@ class TrainArgs:
     reset_action_std: float | None = None
     """PPO, on resume: set the policy's action std to this on every joint (re-opens a converged policy's
     exploration, and takes back noise grown on joints that hardly matter); None keeps the checkpoint's."""
+    max_action_std: float = 1.0
+    """PPO: ceiling of every joint's action std (rsl-rl's std_range). Past the ankle rolls' ctrl range every
+    sampled action is the same, so no return tells the entropy bonus to stop: uncapped, their std grew to 7 and
+    the actor's mean, which evaluation runs, drifted until it fell in every probe."""
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "max_iterations", "save_interval", "steps_per_env"):
@@ -63,6 +67,11 @@ class TrainArgs:
                 raise ValueError(f"{name.replace('_', '-')} must be at least 1, got {getattr(self, name)}")
         if self.reset_action_std is not None and not self.reset_action_std > 0:
             raise ValueError(f"reset-action-std must be positive, got {self.reset_action_std}")
+        if not self.max_action_std > 0:
+            raise ValueError(f"max-action-std must be positive, got {self.max_action_std}")
+        if self.reset_action_std is not None and self.reset_action_std > self.max_action_std:
+            raise ValueError(f"reset-action-std {self.reset_action_std:g} is above max-action-std "
+                             f"{self.max_action_std:g}")  # fmt: skip
         if self.reset_action_std is not None and self.stage == "student":
             raise ValueError("reset-action-std is for the PPO stages (the student is distilled, not explored)")
         if self.max_seconds is not None and not self.max_seconds > 0:
@@ -101,10 +110,11 @@ def task_config(a: TrainArgs) -> TaskConfig:
                         seed=a.seed)  # fmt: skip
 
 
-def _actor(hidden: list[int]) -> dict:
+def _actor(hidden: list[int], max_std: float = 1.0) -> dict:
     return {"class_name": "rsl_rl.models.MLPModel", "hidden_dims": hidden, "activation": "elu",
             "obs_normalization": True,
-            "distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution", "init_std": 0.5}}  # fmt: skip
+            "distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution", "init_std": 0.5,
+                                 "std_range": (1e-6, max_std)}}  # fmt: skip
 
 
 def runner_config(a: TrainArgs) -> dict:
@@ -120,15 +130,15 @@ def runner_config(a: TrainArgs) -> dict:
     cfg = {"num_steps_per_env": a.steps_per_env, "save_interval": a.save_interval, "run_name": a.stage,
            "check_for_nan": False, "torch_compile_mode": a.torch_compile}  # fmt: skip
     if a.stage == "wbc":
-        cfg.update(algorithm=ppo, actor=_actor(HIDDEN), critic=critic,
+        cfg.update(algorithm=ppo, actor=_actor(HIDDEN, a.max_action_std), critic=critic,
                    obs_groups={"actor": ["policy"], "critic": ["policy", "critic"]})  # fmt: skip
     elif a.stage == "teacher":
         critic_groups = ["policy", "privileged", "critic"]
         if a.baseline == "vanilla_mlp":
-            actor, actor_groups = _actor(HIDDEN), ["policy"]
+            actor, actor_groups = _actor(HIDDEN, a.max_action_std), ["policy"]
         else:
             model = "GoalEstimationModel" if a.baseline == "explicit_goal" else "ResidualMLPModel"
-            actor = _actor(HIDDEN) | {"class_name": f"cola_warp.train.models.{model}",
+            actor = _actor(HIDDEN, a.max_action_std) | {"class_name": f"cola_warp.train.models.{model}",
                                       "base_checkpoint": a.base, "base_hidden_dims": HIDDEN}  # fmt: skip
             actor["distribution_cfg"] = actor["distribution_cfg"] | {"init_std": 0.3}
             actor_groups = ["policy", "privileged"]
