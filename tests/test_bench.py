@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import pytest
+
 from cola_warp import bench
 
 WBC = str(Path(__file__).resolve().parent.parent / "checkpoints" / "wbc" / "latest.pt")
@@ -68,3 +70,14 @@ def test_bench_refuses_a_policy_for_carry_scenes_and_kernel_timing_on_cpu(capsys
             raise AssertionError(f"{argv} was accepted")
     err = capsys.readouterr().err
     assert "--objects none" in err and "--device cuda" in err
+
+
+def test_bench_runs_each_scene_once_per_solver_cap(capsys):
+    """--solver-iterations caps the Newton solver of every scene row it names: no world ever takes more."""
+    rows = bench.main(["--num-worlds", "2", "--objects", "none", "--steps", "3", "--compare-randomization",
+                       "--solver-iterations", "20", "1"])  # fmt: skip
+    assert [r["scene"] for r in rows] == ["none/it20", "none/nominal/it20", "none/it1", "none/nominal/it1"]
+    assert all(r["physics_solver_iterations"] <= 1 and r["env_solver_iterations"] <= 1 for r in rows[2:])
+    with pytest.raises(SystemExit):
+        bench.main(["--num-worlds", "2", "--solver-iterations", "0"])
+    assert "must be at least 1" in capsys.readouterr().err
