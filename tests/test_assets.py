@@ -73,6 +73,32 @@ def test_actuators(g1):
         np.testing.assert_allclose(g1.actuator_forcerange[i], [-effort, effort])
 
 
+def test_targets_past_a_joint_range_push_with_kp_times_the_gap(g1):
+    """Targets are not clamped to the joint range (Isaac Lab's and mjlab's servos): an ankle-roll target 0.5 rad
+    past the joint's limit gives kp x (target - q) - kd x qdot, by hand, until the effort caps it; native MuJoCo
+    and MJWarp alike."""
+    import mujoco_warp as mjw
+
+    d = mujoco.MjData(g1)
+    mujoco.mj_resetDataKeyframe(g1, d, 0)
+    act = mujoco.mj_name2id(g1, mujoco.mjtObj.mjOBJ_ACTUATOR, "left_ankle_roll")
+    joint = g1.actuator_trnid[act, 0]
+    upper = g1.jnt_range[joint, 1]
+    q, qd = d.qpos[g1.jnt_qposadr[joint]], d.qvel[g1.jnt_dofadr[joint]]
+    kp, kd, effort = g1.actuator_gainprm[act, 0], -g1.actuator_biasprm[act, 2], g1.actuator_forcerange[act, 1]
+    assert not g1.actuator_ctrllimited.any()
+    for target in (upper + 0.5, upper + 3.0):
+        d.ctrl[act] = target
+        mujoco.mj_forward(g1, d)
+        by_hand = min(kp * (target - q) - kd * qd, effort)
+        assert d.actuator_force[act] == pytest.approx(by_hand, rel=1e-6)
+        assert by_hand > kp * (upper - q)  # more than the clamped target could give
+        m, dw = mjw.put_model(g1), mjw.put_data(g1, d)
+        mjw.forward(m, dw)
+        assert dw.actuator_force.numpy()[0, act] == pytest.approx(by_hand, rel=1e-5)
+    assert kp * 3.0 > effort  # the second target saturates
+
+
 def _joint(m, q, name):
     return q[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]]
 

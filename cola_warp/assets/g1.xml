@@ -4,10 +4,12 @@
   Unitree's G1 model (BSD-3-Clause, Unitree Robotics; via MuJoCo Menagerie and mjlab, Apache-2.0).
   Actuators: position servos from each motor's reflected inertia (10 Hz, damping ratio 2):
   kp = armature (2 pi 10)^2, kd = 4 armature (2 pi 10); 4-bar joints (waist pitch/roll, ankles) use
-  twice the 5020's armature, gains and effort. Keyframes: "carry" (the task's default and reset pose, as in
-  the public COLA release: arms forward, elbows straight, wrists rolled so the palms face each other, knees
-  bent, feet on the ground) and "home" (the reference's standing pose). Sites left/right_grasp sit at the
-  rubber hand's origin, the release's palm point.
+  twice the 5020's armature, gains and effort. Targets are not limited to the joint ranges (no ctrlrange):
+  as in Isaac Lab and mjlab, a target past a joint's range pushes with kp times the gap, up to the effort;
+  clamped targets left the ankle rolls past |action| 0.6 with no effect on anything. Keyframes: "carry" (the
+  task's default and reset pose, as in the public COLA release: arms forward, elbows straight, wrists rolled so
+  the palms face each other, knees bent, feet on the ground) and "home" (the reference's standing pose).
+  Sites left/right_grasp sit at the rubber hand's origin, the release's palm point.
 -->
 <mujoco model="g1_29dof">
   <compiler angle="radian" autolimits="true" />
@@ -193,35 +195,35 @@
     <exclude body1="pelvis" body2="left_hip_roll_link" />
   </contact>
   <actuator>
-    <position name="left_hip_pitch" joint="left_hip_pitch_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" inheritrange="1" />
-    <position name="left_hip_roll" joint="left_hip_roll_joint" kp="99.0984" kv="6.3088" forcerange="-139 139" inheritrange="1" />
-    <position name="left_hip_yaw" joint="left_hip_yaw_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" inheritrange="1" />
-    <position name="left_knee" joint="left_knee_joint" kp="99.0984" kv="6.3088" forcerange="-139 139" inheritrange="1" />
-    <position name="left_ankle_pitch" joint="left_ankle_pitch_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" inheritrange="1" />
-    <position name="left_ankle_roll" joint="left_ankle_roll_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" inheritrange="1" />
-    <position name="right_hip_pitch" joint="right_hip_pitch_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" inheritrange="1" />
-    <position name="right_hip_roll" joint="right_hip_roll_joint" kp="99.0984" kv="6.3088" forcerange="-139 139" inheritrange="1" />
-    <position name="right_hip_yaw" joint="right_hip_yaw_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" inheritrange="1" />
-    <position name="right_knee" joint="right_knee_joint" kp="99.0984" kv="6.3088" forcerange="-139 139" inheritrange="1" />
-    <position name="right_ankle_pitch" joint="right_ankle_pitch_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" inheritrange="1" />
-    <position name="right_ankle_roll" joint="right_ankle_roll_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" inheritrange="1" />
-    <position name="waist_yaw" joint="waist_yaw_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" inheritrange="1" />
-    <position name="waist_roll" joint="waist_roll_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" inheritrange="1" />
-    <position name="waist_pitch" joint="waist_pitch_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" inheritrange="1" />
-    <position name="left_shoulder_pitch" joint="left_shoulder_pitch_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="left_shoulder_roll" joint="left_shoulder_roll_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="left_shoulder_yaw" joint="left_shoulder_yaw_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="left_elbow" joint="left_elbow_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="left_wrist_roll" joint="left_wrist_roll_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="left_wrist_pitch" joint="left_wrist_pitch_joint" kp="16.7783" kv="1.06814" forcerange="-5 5" inheritrange="1" />
-    <position name="left_wrist_yaw" joint="left_wrist_yaw_joint" kp="16.7783" kv="1.06814" forcerange="-5 5" inheritrange="1" />
-    <position name="right_shoulder_pitch" joint="right_shoulder_pitch_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="right_shoulder_roll" joint="right_shoulder_roll_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="right_shoulder_yaw" joint="right_shoulder_yaw_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="right_elbow" joint="right_elbow_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="right_wrist_roll" joint="right_wrist_roll_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" inheritrange="1" />
-    <position name="right_wrist_pitch" joint="right_wrist_pitch_joint" kp="16.7783" kv="1.06814" forcerange="-5 5" inheritrange="1" />
-    <position name="right_wrist_yaw" joint="right_wrist_yaw_joint" kp="16.7783" kv="1.06814" forcerange="-5 5" inheritrange="1" />
+    <position name="left_hip_pitch" joint="left_hip_pitch_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" />
+    <position name="left_hip_roll" joint="left_hip_roll_joint" kp="99.0984" kv="6.3088" forcerange="-139 139" />
+    <position name="left_hip_yaw" joint="left_hip_yaw_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" />
+    <position name="left_knee" joint="left_knee_joint" kp="99.0984" kv="6.3088" forcerange="-139 139" />
+    <position name="left_ankle_pitch" joint="left_ankle_pitch_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" />
+    <position name="left_ankle_roll" joint="left_ankle_roll_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" />
+    <position name="right_hip_pitch" joint="right_hip_pitch_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" />
+    <position name="right_hip_roll" joint="right_hip_roll_joint" kp="99.0984" kv="6.3088" forcerange="-139 139" />
+    <position name="right_hip_yaw" joint="right_hip_yaw_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" />
+    <position name="right_knee" joint="right_knee_joint" kp="99.0984" kv="6.3088" forcerange="-139 139" />
+    <position name="right_ankle_pitch" joint="right_ankle_pitch_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" />
+    <position name="right_ankle_roll" joint="right_ankle_roll_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" />
+    <position name="waist_yaw" joint="waist_yaw_joint" kp="40.1792" kv="2.55789" forcerange="-88 88" />
+    <position name="waist_roll" joint="waist_roll_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" />
+    <position name="waist_pitch" joint="waist_pitch_joint" kp="28.5012" kv="1.81445" forcerange="-50 50" />
+    <position name="left_shoulder_pitch" joint="left_shoulder_pitch_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="left_shoulder_roll" joint="left_shoulder_roll_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="left_shoulder_yaw" joint="left_shoulder_yaw_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="left_elbow" joint="left_elbow_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="left_wrist_roll" joint="left_wrist_roll_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="left_wrist_pitch" joint="left_wrist_pitch_joint" kp="16.7783" kv="1.06814" forcerange="-5 5" />
+    <position name="left_wrist_yaw" joint="left_wrist_yaw_joint" kp="16.7783" kv="1.06814" forcerange="-5 5" />
+    <position name="right_shoulder_pitch" joint="right_shoulder_pitch_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="right_shoulder_roll" joint="right_shoulder_roll_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="right_shoulder_yaw" joint="right_shoulder_yaw_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="right_elbow" joint="right_elbow_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="right_wrist_roll" joint="right_wrist_roll_joint" kp="14.2506" kv="0.907223" forcerange="-25 25" />
+    <position name="right_wrist_pitch" joint="right_wrist_pitch_joint" kp="16.7783" kv="1.06814" forcerange="-5 5" />
+    <position name="right_wrist_yaw" joint="right_wrist_yaw_joint" kp="16.7783" kv="1.06814" forcerange="-5 5" />
   </actuator>
   <sensor>
     <gyro name="imu_ang_vel" site="imu_in_pelvis" />
