@@ -57,9 +57,10 @@ class TrainArgs:
     """PPO, on resume: set the policy's action std to this on every joint (re-opens a converged policy's
     exploration, and takes back noise grown on joints that hardly matter); None keeps the checkpoint's."""
     max_action_std: float = 1.0
-    """PPO: ceiling of every joint's action std (rsl-rl's std_range). Past the ankle rolls' ctrl range every
-    sampled action is the same, so no return tells the entropy bonus to stop: uncapped, their std grew to 7, and
-    those stage-1 policies fell with their mean actions (what evaluation runs) while living with their noise."""
+    """PPO: ceiling of every joint's action std (rsl-rl's std_range). Where a joint's torque is saturated every
+    sampled action acts the same, so no return tells the entropy bonus to stop: uncapped (and with targets then
+    clamped to the joint ranges), the ankle rolls' std grew to 7, and those stage-1 policies fell with their mean
+    actions (what evaluation runs) while living with their noise."""
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "max_iterations", "save_interval", "steps_per_env"):
