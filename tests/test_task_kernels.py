@@ -443,6 +443,25 @@ def test_metrics():
         np.testing.assert_allclose(sums.numpy(), 1.0 + np.stack(ref, 1), rtol=1e-4, atol=1e-5)
 
 
+def test_close_episodes_divides_by_the_steps_lived():
+    """Done worlds' episode means: sums over the steps lived since the episode's start (numpy), then the sums and
+    the next episode's start are zeroed; worlds not done keep both."""
+    n, k = 4, 3
+    sums = rand(n, k)
+    steps, start = np.array([500, 500, 120, 7], np.int32), np.array([0, 400, 0, 3], np.int32)
+    done = np.array([1, 1, 1, 0], np.int32)
+    w_sums, finished = arr(sums), wp.zeros((n, k), dtype=float, device=DEV)
+    w_done, w_start = wp.array(done, dtype=wp.int32, device=DEV), wp.array(start, dtype=int, device=DEV)
+    wp.launch(K_met.close_episodes, (n, k), inputs=[w_done, wp.array(steps, dtype=int, device=DEV), w_start, 0.02,
+              w_sums], outputs=[finished], device=DEV)  # fmt: skip
+    wp.launch(K_met.start_next_episodes_at_zero, n, inputs=[w_done], outputs=[w_start], device=DEV)
+    lived = (steps - start)[:3, None] * 0.02
+    np.testing.assert_allclose(finished.numpy()[:3], sums[:3] / lived, rtol=1e-6)
+    np.testing.assert_array_equal(w_sums.numpy()[:3], 0.0)
+    np.testing.assert_allclose(w_sums.numpy()[3], sums[3])
+    assert w_start.numpy().tolist() == [0, 0, 0, 3]
+
+
 # -- observations ------------------------------------------------------------------------------------------
 def test_policy_frame_has_no_absolute_yaw():
     n, j = 4, 29

@@ -125,10 +125,11 @@ def test_levels_move_up_and_down():
     goal[:, 0] = [0.5, 0.5, 0.2, 0.5, 0.2, 1.0]  # asked: 0.5 m/s x 10 s = 5 m, ...
     done = np.array([1, 1, 1, 1, 1, 0], np.int32)
     rng = wp.zeros(6, dtype=wp.uint32, device=DEV)
+    start = np.array([0, 0, 0, 0, 0, 0], np.int32)
     wp.launch(K_cur.update_levels, 6, inputs=[wp.array(done, dtype=wp.int32, device=DEV), rng, t,
               wp.array(qpos, dtype=float, device=DEV), wp.array(goal, dtype=float, device=DEV),
-              wp.array(np.full(6, 500, np.int32), dtype=int, device=DEV), 0.02], outputs=[level],
-              device=DEV)  # fmt: skip
+              wp.array(np.full(6, 500, np.int32), dtype=int, device=DEV), wp.array(start, dtype=int, device=DEV),
+              0.02], outputs=[level], device=DEV)  # fmt: skip
     got = level.numpy()
     assert got[0] == 1  # 5 m > 4 m: up
     assert got[1] == 0  # 0.5 m < half of 5 m: down
@@ -138,6 +139,23 @@ def test_levels_move_up_and_down():
     mean = wp.zeros(1, dtype=float, device=DEV)
     wp.launch(K_cur.mean_level, 6, inputs=[level], outputs=[mean], device=DEV)
     assert mean.numpy()[0] == pytest.approx(got.mean())
+
+
+def test_an_episode_begun_at_a_random_step_is_asked_for_the_time_it_lived():
+    """A world whose counter began at step 400 of 500 lived 2 s: at 0.5 m/s it was asked for 1 m, so 0.6 m walked
+    keeps its level (asked for the counter's 10 s, 5 m, it would go down)."""
+    t = K_cur.Tiles()
+    t.origin, t.size, t.levels, t.columns = wp.vec2(-4.0, -4.0), 8.0, 3, 1
+    qpos = np.zeros((2, 7), np.float32)
+    qpos[:, :2] = [0.6, 8.0]  # 0.6 m from the centre (0, 8) of tile (level 1, column 0)
+    goal = np.tile(np.float32([0.5, 0.0, 0.0, 0.75]), (2, 1))
+    level = wp.array(np.array([1, 1], np.int32), dtype=int, device=DEV)
+    wp.launch(K_cur.update_levels, 2, inputs=[wp.array(np.ones(2, np.int32), dtype=wp.int32, device=DEV),
+              wp.zeros(2, dtype=wp.uint32, device=DEV), t, wp.array(qpos, dtype=float, device=DEV),
+              wp.array(goal, dtype=float, device=DEV), wp.array(np.full(2, 500, np.int32), dtype=int, device=DEV),
+              wp.array(np.array([400, 0], np.int32), dtype=int, device=DEV), 0.02], outputs=[level],
+              device=DEV)  # fmt: skip
+    assert level.numpy().tolist() == [1, 0]
 
 
 @pytest.mark.parametrize("terrain", ["pyramid", "rough"])

@@ -56,7 +56,8 @@ def test_fixed_learning_rate_is_kept_and_logged(chain, tmp_path):
 
 def test_episodes_start_at_random_steps(tmp_path, monkeypatch):
     """As in the release, training starts every world at a random step of its episode (uniform over the episode):
-    the worlds' step counters differ, so their timeouts do not all come in the same step."""
+    the worlds' step counters differ, so their timeouts do not all come in the same step; the episode statistics
+    and the terrain curriculum count from that step."""
     import cola_warp.train.runner as runner_module
     from cola_warp.train.stages import TrainArgs
 
@@ -71,6 +72,11 @@ def test_episodes_start_at_random_steps(tmp_path, monkeypatch):
     runner_module.train(TrainArgs(stage="wbc", num_envs=16, device="cpu", max_iterations=1), tmp_path / "run")
     steps = built["env"].t_step.tolist()
     assert len(set(steps)) > 8 and max(steps) <= built["env"].max_episode_length, steps
+    # each world's episode began at its random step (or at 0 after a reset), so it has lived one rollout's steps
+    lived = (built["env"].t_step - built["env"].t_start_step).tolist()
+    starts = built["env"].t_start_step.tolist()
+    assert all(n == 24 or s == 0 for n, s in zip(lived, starts, strict=True)), (lived, starts)
+    assert len(set(starts)) > 8
 
 
 def test_max_seconds_stops_saves_and_resumes(tmp_path, capsys):

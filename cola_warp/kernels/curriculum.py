@@ -65,17 +65,19 @@ def update_levels(
     qpos: wp.array2d[float],
     goal: wp.array2d[float],
     steps: wp.array[int],
+    start_step: wp.array[int],
     dt: float,
     level: wp.array[int],
 ):
     """At an episode's end: up a level past half a tile from the centre, down below half the commanded distance
-    (speed x time); a world that passes the hardest level draws a random one."""
+    (speed x the time the episode lived: its step counter since `start_step`, nonzero in an episode begun at a
+    random step); a world that passes the hardest level draws a random one."""
     w = wp.tid()
     if done[w] == 0:
         return
     c = tile_center(tiles, level[w], w % tiles.columns)
     walked = wp.length(wp.vec2(qpos[w, 0] - c[0], qpos[w, 1] - c[1]))
-    asked = wp.length(wp.vec2(goal[w, 0], goal[w, 1])) * float(steps[w]) * dt
+    asked = wp.length(wp.vec2(goal[w, 0], goal[w, 1])) * float(steps[w] - start_step[w]) * dt
     lv = level[w]
     if walked > 0.5 * tiles.size:
         lv = lv + 1

@@ -47,16 +47,26 @@ def accumulate_metrics(
 def close_episodes(
     done: wp.array[wp.int32],
     step_count: wp.array[int],
+    start_step: wp.array[int],
     unit: float,
     sums: wp.array2d[float],
     finished: wp.array2d[float],
 ):
-    """For done worlds: finished = sums / (steps * unit), then sums = 0 (unit: 1 for means, dt for rates)."""
+    """For done worlds: finished = sums / (steps lived * unit), then sums = 0 (unit: 1 for means, dt for rates);
+    an episode lived its counter's steps since `start_step` (nonzero only in an episode begun at a random step)."""
     w, k = wp.tid()
     if done[w] == 0:
         return
-    finished[w, k] = sums[w, k] / (wp.float32(wp.max(step_count[w], 1)) * unit)
+    finished[w, k] = sums[w, k] / (wp.float32(wp.max(step_count[w] - start_step[w], 1)) * unit)
     sums[w, k] = 0.0
+
+
+@wp.kernel
+def start_next_episodes_at_zero(done: wp.array[wp.int32], start_step: wp.array[int]):
+    """Done worlds begin their next episode at step 0 (after the episode statistics read the old start)."""
+    w = wp.tid()
+    if done[w] != 0:
+        start_step[w] = 0
 
 
 @wp.kernel

@@ -260,6 +260,8 @@ class ColaEnv:
         self.t_goal, self.t_applied = z(n, 4), z(n, 4)
         self.t_ee_target, self.t_ee_goal = z(n, 2, 7), z(n, 2, 7)
         self.t_step = z(n, dtype=torch.int32)
+        # the step counter's value when the current episode began: 0, but a trainer may start episodes at random steps
+        self.t_start_step = z(n, dtype=torch.int32)
         self.t_grasp_default, self.t_grasp_quat_default = f32(self.grasp_default), f32(self.grasp_quat_default)
         self.t_fresh = torch.ones(n, dtype=torch.int32, device=dev)
         self.t_terms, self.t_reward = z(n, K_rew.NUM_TERMS), z(n)
@@ -489,13 +491,15 @@ class ColaEnv:
         v, mask = self.wv, self.world.reset_mask
         if self.tiles is not None:
             wp.launch(K_cur.update_levels, self.num_envs, inputs=[mask, self.rng, self.tiles, self.world.data.qpos,
-                      v["goal"], v["step"], self.dt], outputs=[v["level"]])  # fmt: skip
+                      v["goal"], v["step"], v["start_step"], self.dt], outputs=[v["level"]])  # fmt: skip
             wp.launch(K_met.zero_stats, 1, outputs=[v["level_mean"]])
             wp.launch(K_cur.mean_level, self.num_envs, inputs=[v["level"]], outputs=[v["level_mean"]])
+        lived = [mask, v["step"], v["start_step"]]
         wp.launch(K_met.close_episodes, (self.num_envs, K_rew.NUM_TERMS),
-                  inputs=[mask, v["step"], self.dt, v["ep_sums"]], outputs=[v["ep_done_sums"]])  # fmt: skip
+                  inputs=[*lived, self.dt, v["ep_sums"]], outputs=[v["ep_done_sums"]])  # fmt: skip
         wp.launch(K_met.close_episodes, (self.num_envs, K_met.NUM_METRICS),
-                  inputs=[mask, v["step"], 1.0, v["metric_sums"]], outputs=[v["metrics_done"]])  # fmt: skip
+                  inputs=[*lived, 1.0, v["metric_sums"]], outputs=[v["metrics_done"]])  # fmt: skip
+        wp.launch(K_met.start_next_episodes_at_zero, self.num_envs, inputs=[mask], outputs=[v["start_step"]])
         wp.launch(K_met.zero_stats, self.t_step_sums.shape[0], outputs=[v["step_sums"]])
         wp.launch(K_met.accumulate_stats, self.num_envs, inputs=[mask, v["ep_done_sums"], v["metrics_done"],
                   v["failures"]], outputs=[v["step_sums"]])  # fmt: skip
@@ -560,6 +564,7 @@ class ColaEnv:
 
     def _reset_body(self, out: dict[str, wp.array]) -> None:
         self.wv["step"].zero_()
+        self.wv["start_step"].zero_()
         self.world.reset_masked()
         self._begin_episodes(out)
 

@@ -54,7 +54,10 @@ class ColaVecEnv(VecEnv):
 
     @episode_length_buf.setter
     def episode_length_buf(self, value: torch.Tensor) -> None:
+        """Moves every world's step counter (rsl-rl starts episodes at random steps); the episode began there, so
+        its statistics and curriculum count only the steps it lives from now."""
         self.env.t_step.copy_(value)  # in place: the captured graph reads this memory
+        self.env.t_start_step.copy_(value)
 
     def attach_base(self, base: Callable[[TensorDict], torch.Tensor]) -> None:
         """The frozen policy whose actions fill the `BASE_ACTION` group (needs `base_actions=True`)."""
