@@ -493,7 +493,8 @@ def test_action_std_is_capped(chain, tmp_path, capsys):
     logged = capsys.readouterr().out
     saved = torch.load(latest(tmp_path / "run"), weights_only=False)
     cfg = dict(saved["infos"]["actor_cfg"]["distribution_cfg"])
-    assert tuple(cfg.pop("class_name") and cfg["std_range"]) == (1e-6, 0.8)
+    del cfg["class_name"]
+    assert tuple(cfg["std_range"]) == (1e-6, 0.8)
     dist = GaussianDistribution(29, **cfg)
     dist.std_param.data.copy_(saved["actor_state_dict"]["distribution.std_param"])
     dist.update(torch.zeros(3, 29))

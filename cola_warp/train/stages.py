@@ -111,7 +111,7 @@ def task_config(a: TrainArgs) -> TaskConfig:
                         seed=a.seed)  # fmt: skip
 
 
-def _actor(hidden: list[int], max_std: float = 1.0) -> dict:
+def _actor(hidden: list[int], max_std: float) -> dict:
     return {"class_name": "rsl_rl.models.MLPModel", "hidden_dims": hidden, "activation": "elu",
             "obs_normalization": True,
             "distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution", "init_std": 0.5,
@@ -126,21 +126,22 @@ def runner_config(a: TrainArgs) -> dict:
            "num_mini_batches": 4, "clip_param": 0.2, "gamma": 0.99, "lam": 0.95, "value_loss_coef": 1.0,
            "entropy_coef": 0.005, "max_grad_norm": 1.0, "use_clipped_value_loss": True, "schedule": a.lr_schedule,
            "desired_kl": 0.01}  # fmt: skip
+    mlp_actor = _actor(HIDDEN, a.max_action_std)
     # check_for_nan off: the env resets and counts a diverged world itself and returns finite observations
     # and rewards (tested), so rsl-rl's per-step check would only add four host syncs per env step.
     cfg = {"num_steps_per_env": a.steps_per_env, "save_interval": a.save_interval, "run_name": a.stage,
            "check_for_nan": False, "torch_compile_mode": a.torch_compile}  # fmt: skip
     if a.stage == "wbc":
-        cfg.update(algorithm=ppo, actor=_actor(HIDDEN, a.max_action_std), critic=critic,
+        cfg.update(algorithm=ppo, actor=mlp_actor, critic=critic,
                    obs_groups={"actor": ["policy"], "critic": ["policy", "critic"]})  # fmt: skip
     elif a.stage == "teacher":
         critic_groups = ["policy", "privileged", "critic"]
         if a.baseline == "vanilla_mlp":
-            actor, actor_groups = _actor(HIDDEN, a.max_action_std), ["policy"]
+            actor, actor_groups = mlp_actor, ["policy"]
         else:
             model = "GoalEstimationModel" if a.baseline == "explicit_goal" else "ResidualMLPModel"
-            actor = _actor(HIDDEN, a.max_action_std) | {"class_name": f"cola_warp.train.models.{model}",
-                                      "base_checkpoint": a.base, "base_hidden_dims": HIDDEN}  # fmt: skip
+            actor = mlp_actor | {"class_name": f"cola_warp.train.models.{model}", "base_checkpoint": a.base,
+                                 "base_hidden_dims": HIDDEN}  # fmt: skip
             actor["distribution_cfg"] = actor["distribution_cfg"] | {"init_std": 0.3}
             actor_groups = ["policy", "privileged"]
             critic = critic | {"class_name": "cola_warp.train.models.ResidualCriticModel", "base_checkpoint": a.base,
@@ -148,11 +149,11 @@ def runner_config(a: TrainArgs) -> dict:
         cfg.update(algorithm=ppo, actor=actor, critic=critic,
                    obs_groups={"actor": actor_groups, "critic": critic_groups})  # fmt: skip
     else:
-        student = _actor(HIDDEN) | {"distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution",
-                                                         "init_std": 0.1}}  # fmt: skip
+        student = mlp_actor | {"distribution_cfg": {"class_name": "rsl_rl.modules.GaussianDistribution",
+                                                    "init_std": 0.1}}  # fmt: skip
         if a.baseline == "transformer":
             student["class_name"] = "cola_warp.train.models.TransformerStudentModel"
-        teacher = _actor(HIDDEN) | {"class_name": a.teacher_class, "base_hidden_dims": HIDDEN}  # fmt: skip
+        teacher = mlp_actor | {"class_name": a.teacher_class, "base_hidden_dims": HIDDEN}  # fmt: skip
         cfg.update(algorithm={"class_name": "rsl_rl.algorithms.Distillation", "num_learning_epochs": 2,
                               "learning_rate": a.learning_rate, "gradient_length": 24, "max_grad_norm": 1.0,
                               "loss_type": "mse"},
