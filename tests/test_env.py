@@ -8,6 +8,7 @@ import torch
 from conftest import OBJECT_NAMES, make_env
 
 from cola_warp.kernels import observations as K_obs
+from cola_warp.kernels import rewards as K_rew
 from cola_warp.tasks.config import (
     CommandConfig,
     PushConfig,
@@ -122,6 +123,30 @@ def test_nan_world_is_reset_and_isolated(scenes):
         assert torch.equal(obs["policy"][0], pol[0])
         assert torch.equal(obs["privileged"][0], priv[0])
         assert torch.equal(rew[0], rew_ref[0])
+
+
+def test_a_reset_world_starts_with_zero_last_actions(scenes):
+    """The ended episode's action reaches neither the new episode's observations (every history frame's last-action
+    columns) nor its first action-rate penalty; the world that goes on keeps its clipped action."""
+    env = make_env("box", scene=scenes("box"), seed=5)
+    env.reset()
+    a = torch.full((N, 29), 20.0)  # clipped to the env's action_clip
+    env.step(a)
+    env.world.qpos[1, 10] = float("nan")
+    obs, _, done, _ = env.step(a)
+    assert done.tolist() == [0, 1]
+    clip = env.cfg.action_clip
+    assert torch.equal(env.t_last[0], torch.full((29,), clip)) and torch.equal(env.t_prev[0], torch.full((29,), clip))
+    assert not env.t_last[1].any() and not env.t_prev[1].any()
+    frames = obs["policy"][:, : env.cfg.history * K_obs.POLICY_FRAME].reshape(N, env.cfg.history, K_obs.POLICY_FRAME)
+    last_cols = frames[:, :, 2 * 29 + 6 :]
+    assert not last_cols[1].any()
+    assert torch.equal(last_cols[0, -1], torch.full((29,), clip))
+    b = torch.full((N, 29), 0.5)
+    env.step(b)
+    assert torch.allclose(env.t_prev[1], torch.zeros(29)) and torch.allclose(env.t_last[1], b[1])
+    rate = env.t_terms[:, K_rew.ACTION_RATE] / (env.cfg.rewards.action_rate * env.dt)
+    assert rate.tolist() == pytest.approx([29 * (clip - 0.5) ** 2, 29 * 0.5**2], rel=1e-5)
 
 
 def test_bad_configs():

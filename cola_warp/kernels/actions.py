@@ -40,3 +40,13 @@ def apply_actions(
         ring[w, h, j] = a
     applied = ring[w, (h - wp.min(delay[w], slots - 1) + slots) % slots, j]
     ctrl[w, j] = default_pose[j] + scale[j] * applied
+
+
+@wp.kernel
+def clear_actions(mask: wp.array[wp.int32], last: wp.array2d[float], prev: wp.array2d[float]):
+    """A world being reset starts its episode with zero last and previous actions (Isaac Lab's action manager
+    does the same), so its first observation and action-rate penalty do not carry the ended episode's action."""
+    w, j = wp.tid()
+    if mask[w] != 0:
+        last[w, j] = 0.0
+        prev[w, j] = 0.0

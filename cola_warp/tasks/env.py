@@ -506,9 +506,11 @@ class ColaEnv:
         wp.launch(K_met.finalize_stats, self.t_step_sums.shape[0], inputs=[v["step_sums"]], outputs=[v["stats"]])
 
     def _begin_episodes(self, out: dict[str, wp.array]) -> None:
-        """After the masked reset: commands (resampled for reset worlds), pushes, then observations."""
+        """After the masked reset: actions cleared, commands (resampled for reset worlds), pushes, then
+        observations."""
         cfg, v, d, c = self.cfg, self.wv, self.world.data, self.cfg.commands
         n, mask = self.num_envs, self.world.reset_mask
+        wp.launch(K_act.clear_actions, (n, NUM_JOINTS), inputs=[mask], outputs=[v["last"], v["prev"]])
         wp.launch(K_cmd.sample_commands, n, inputs=[
             self.rng, mask, max(int(round(c.goal_period / self.dt)), 2), wp.vec2(*c.vx), wp.vec2(*c.vy),
             wp.vec2(*c.wz), wp.vec2(*c.height), c.standing_fraction, c.applied_noise, c.ee_cube, c.ee_cone,
