@@ -108,6 +108,9 @@ def main() -> None:
     p.add_argument("--num-envs", type=int, default=64, help="CPU worlds collecting states")
     p.add_argument("--steps", type=int, default=500, help="policy steps per round")
     p.add_argument("--rounds", type=int, default=8, help="DAgger rounds (the first driven by the teacher)")
+    p.add_argument(
+        "--epochs", type=int, default=10, help="regression epochs per round (the last round: three times as many)"
+    )
     p.add_argument("--max-std", type=float, default=0.5, help="the saved actor's stds are capped at this")
     args = p.parse_args()
     wp.config.quiet = True
@@ -125,7 +128,7 @@ def main() -> None:
         x, y, falls = collect(env, teacher, student, r > 0, args.steps, noise)
         xs.append(x)
         ys.append(y)
-        mse = fit(student, torch.cat(xs), torch.cat(ys), 30 if last else 10, 1e-4 if last else 3e-4)
+        mse = fit(student, torch.cat(xs), torch.cat(ys), args.epochs * (3 if last else 1), 1e-4 if last else 3e-4)
         print(f"round {r}: {sum(len(x) for x in xs)} samples, falls while collecting {falls}, mse {mse:.4f}, "
               f"{time.time() - t0:.0f} s", flush=True)  # fmt: skip
     out = copy.deepcopy(ckpt)
