@@ -20,19 +20,12 @@ import time
 import numpy as np
 import torch
 import warp as wp
-from rsl_rl.utils import resolve_class
 
 from cola_warp.kernels import observations as K_obs
 from cola_warp.tasks.config import stage_config
 from cola_warp.tasks.env import NUM_JOINTS, ColaEnv
 from cola_warp.train.checkpoints import read
-
-
-def actor(ckpt: dict, env: ColaEnv) -> torch.nn.Module:
-    cls, kwargs = resolve_class(ckpt["infos"]["actor_cfg"])
-    model = cls(env.obs, {"actor": ["policy"]}, "actor", NUM_JOINTS, **kwargs)
-    model.load_state_dict(ckpt[ckpt["infos"]["actor_key"]])
-    return model.eval()
+from cola_warp.viz.policy import load_actor
 
 
 def mean_action(model: torch.nn.Module, x: torch.Tensor) -> torch.Tensor:
@@ -51,7 +44,7 @@ def with_raw_history(obs: torch.Tensor, raw: torch.Tensor, history: int) -> torc
     """The policy observations with every history frame's last action replaced by `raw` (worlds, frames, joints)."""
     seen = obs.clone()
     frames = seen[:, : history * K_obs.POLICY_FRAME].view(len(obs), history, K_obs.POLICY_FRAME)
-    frames[:, :, 2 * NUM_JOINTS + 6 :] = raw
+    frames[:, :, K_obs.LAST_ACTION :] = raw
     return seen
 
 
@@ -119,7 +112,7 @@ def main() -> None:
     env = ColaEnv(stage_config("wbc", terrain="tiles", num_envs=args.num_envs, device="cpu", seed=11))
     levels = np.asarray(ckpt["infos"]["terrain_levels"])
     env.set_terrain_levels(levels[:: max(len(levels) // args.num_envs, 1)][: args.num_envs])
-    teacher = actor(ckpt, env)
+    teacher = load_actor(args.checkpoint, env, "wbc")
     student = copy.deepcopy(teacher)
     noise = 0.3 * ckpt[ckpt["infos"]["actor_key"]]["distribution.std_param"].clamp(max=0.5)
     xs, ys = [], []

@@ -9,6 +9,7 @@ from cola_warp.kernels.state import CarryState, RobotState
 wp.set_module_options({"enable_backward": False})
 
 POLICY_FRAME = 93  # joint pos 29, joint vel 29, root ang vel (body) 3, projected gravity 3, last action 29
+LAST_ACTION = POLICY_FRAME - 29  # a policy frame's first last-action column
 COMMAND_DIM = 18  # vx, vy (heading frame), wz, h, then per hand EE position offset 3 and quaternion (w-first) 4
 PRIV_FRAME = 13  # object CoM position 3, quaternion 4, linear velocity 3, angular velocity 3 (robot heading frame)
 PRIV_TAIL = 6  # object mass, length, applied vx, vy (heading frame), wz, height

@@ -74,8 +74,8 @@ def checkpoint_layout(path: str | Path) -> dict | None:
     return infos.get("layout") if isinstance(infos, dict) else None
 
 
-def load_pt(path: Path, env: ColaEnv, stage: str) -> Policy:
-    """A cola_warp training checkpoint: its actor (or student) rebuilt from the recorded config, deterministic."""
+def load_actor(path: str | Path, env: ColaEnv, stage: str) -> torch.nn.Module:
+    """A cola_warp training checkpoint's actor (or student) rebuilt from the recorded config, in eval mode."""
     try:
         ckpt = read(path)
     except ValueError as err:
@@ -94,7 +94,12 @@ def load_pt(path: Path, env: ColaEnv, stage: str) -> Policy:
         model.load_state_dict(ckpt[infos["actor_key"]])
     except (RuntimeError, KeyError, ValueError) as err:
         raise PolicyError(f"checkpoint {path} does not fit this env: {first_line(err)}") from None
-    model = model.to(env.torch_device).eval()
+    return model.to(env.torch_device).eval()
+
+
+def load_pt(path: Path, env: ColaEnv, stage: str) -> Policy:
+    """A cola_warp training checkpoint's actor, deterministic (its mean)."""
+    model = load_actor(path, env, stage)
 
     def policy(obs: TensorDict) -> torch.Tensor:
         with torch.no_grad():
