@@ -141,21 +141,22 @@ def test_levels_move_up_and_down():
     assert mean.numpy()[0] == pytest.approx(got.mean())
 
 
-def test_an_episode_begun_at_a_random_step_is_asked_for_the_time_it_lived():
-    """A world whose counter began at step 400 of 500 lived 2 s: at 0.5 m/s it was asked for 1 m, so 0.6 m walked
-    keeps its level (asked for the counter's 10 s, 5 m, it would go down)."""
+def test_an_episode_begun_at_a_random_step_keeps_its_level():
+    """After a 10 s counter at 0.5 m/s: a world whose episode began at step 400 (the first after a resume) keeps
+    its level 0.3 m from its tile's centre (under half of the 1 m of its 2 s, too) and 5 m from it (past the
+    half-width); a full episode 0.6 m from the centre (asked for 5 m) goes down."""
     t = K_cur.Tiles()
     t.origin, t.size, t.levels, t.columns = wp.vec2(-4.0, -4.0), 8.0, 3, 1
-    qpos = np.zeros((2, 7), np.float32)
-    qpos[:, :2] = [0.6, 8.0]  # 0.6 m from the centre (0, 8) of tile (level 1, column 0)
-    goal = np.tile(np.float32([0.5, 0.0, 0.0, 0.75]), (2, 1))
-    level = wp.array(np.array([1, 1], np.int32), dtype=int, device=DEV)
-    wp.launch(K_cur.update_levels, 2, inputs=[wp.array(np.ones(2, np.int32), dtype=wp.int32, device=DEV),
-              wp.zeros(2, dtype=wp.uint32, device=DEV), t, wp.array(qpos, dtype=float, device=DEV),
-              wp.array(goal, dtype=float, device=DEV), wp.array(np.full(2, 500, np.int32), dtype=int, device=DEV),
-              wp.array(np.array([400, 0], np.int32), dtype=int, device=DEV), 0.02], outputs=[level],
+    qpos = np.zeros((3, 7), np.float32)
+    qpos[:, :2] = [[0.3, 8.0], [0.6, 8.0], [5.0, 8.0]]  # from the centre (0, 8) of tile (level 1, column 0)
+    goal = np.tile(np.float32([0.5, 0.0, 0.0, 0.75]), (3, 1))
+    level = wp.array(np.array([1, 1, 1], np.int32), dtype=int, device=DEV)
+    wp.launch(K_cur.update_levels, 3, inputs=[wp.array(np.ones(3, np.int32), dtype=wp.int32, device=DEV),
+              wp.zeros(3, dtype=wp.uint32, device=DEV), t, wp.array(qpos, dtype=float, device=DEV),
+              wp.array(goal, dtype=float, device=DEV), wp.array(np.full(3, 500, np.int32), dtype=int, device=DEV),
+              wp.array(np.array([400, 0, 400], np.int32), dtype=int, device=DEV), 0.02], outputs=[level],
               device=DEV)  # fmt: skip
-    assert level.numpy().tolist() == [1, 0]
+    assert level.numpy().tolist() == [1, 0, 1]
 
 
 @pytest.mark.parametrize("terrain", ["pyramid", "rough"])

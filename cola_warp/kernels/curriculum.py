@@ -70,14 +70,16 @@ def update_levels(
     level: wp.array[int],
 ):
     """At an episode's end: up a level past half a tile from the centre, down below half the commanded distance
-    (speed x the time the episode lived: its step counter since `start_step`, nonzero in an episode begun at a
-    random step); a world that passes the hardest level draws a random one."""
+    (speed x the episode's time); a world that passes the hardest level draws a random one. An episode begun at a
+    random step (`start_step` > 0: the first after a start or a resume) keeps its level: cut short, it says little
+    of the level, and half of what it was asked for includes the second a robot needs to get going, so such
+    episodes mostly moved worlds down (0.10-0.14 of the mean level after each resume, with no falls)."""
     w = wp.tid()
-    if done[w] == 0:
+    if done[w] == 0 or start_step[w] > 0:
         return
     c = tile_center(tiles, level[w], w % tiles.columns)
     walked = wp.length(wp.vec2(qpos[w, 0] - c[0], qpos[w, 1] - c[1]))
-    asked = wp.length(wp.vec2(goal[w, 0], goal[w, 1])) * float(steps[w] - start_step[w]) * dt
+    asked = wp.length(wp.vec2(goal[w, 0], goal[w, 1])) * float(steps[w]) * dt
     lv = level[w]
     if walked > 0.5 * tiles.size:
         lv = lv + 1
