@@ -270,6 +270,10 @@ def test_slope_terrain():
     mujoco.mj_kinematics(m, d)
     normal = d.geom_xmat[slope].reshape(3, 3)[:, 2]
     assert normal[0] < 0 and np.degrees(np.arccos(normal[2])) == pytest.approx(10.0)
+    start, geomid = SceneConfig().slope_start, np.zeros(1, np.int32)
+    for x in (start + 0.01, start + 1.0):  # rays down onto the ramp: it rises from slope_start at 10 degrees
+        hit = 2.0 - mujoco.mj_ray(m, d, np.array([x, 0.0, 2.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid)
+        assert hit == pytest.approx((x - start) * np.tan(np.radians(10.0)), abs=1e-6)
     # the flat scene has no slope geom
     flat = build_scene(SceneConfig(object=None))
     assert mujoco.mj_name2id(flat.model, mujoco.mjtObj.mjOBJ_GEOM, "slope") < 0
@@ -389,6 +393,8 @@ def test_unknown_object_and_terrain():
         SceneConfig(foot_collider="paws")
     with pytest.raises(ValueError, match="timestep must be positive"):
         SceneConfig(timestep=0.0)
+    with pytest.raises(ValueError, match="slope_start must not be negative"):
+        SceneConfig(terrain="slope", slope_start=-0.2)
 
 
 def test_compile_error_is_value_error():

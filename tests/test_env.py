@@ -397,8 +397,8 @@ def test_foot_clearance_is_mujocos_distance_to_the_ground(collider):
                                randomization=RandomizationConfig.off()))  # fmt: skip
     env.reset()
     qpos = env.world.qpos.clone()
-    qpos[:, 0] = torch.tensor([0.0, 0.0, 0.0, 2.0, 2.0, 2.0])  # the ramp starts at x = 1 m
-    ramp = 2.0 * np.tan(np.radians(10.0)) - 1.0 * np.tan(np.radians(10.0))
+    qpos[:, 0] = torch.tensor([0.0, 0.0, 0.0, 2.0, 2.0, 2.0])  # the ramp starts at scene.slope_start
+    ramp = (2.0 - scene.slope_start) * np.tan(np.radians(10.0))
     qpos[:, 2] += torch.tensor([0.0, 0.01, 0.05, ramp, ramp + 0.01, ramp + 0.05])
     pitch = torch.tensor([0.0, 0.15, -0.1, 0.17, 0.0, 0.3])  # rad, about y
     qpos[:, 3], qpos[:, 5] = torch.cos(pitch / 2), torch.sin(pitch / 2)

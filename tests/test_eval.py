@@ -29,6 +29,32 @@ def test_carry_table_is_deterministic(capsys):
     assert all(np.isfinite(v[0]) for v in heavy.values())
 
 
+@pytest.mark.parametrize("obj", list(carry.OBJECTS))
+def test_slope_scenario_starts_the_human_on_the_ramp_and_the_robot_below_it(obj):
+    """At reset in the carry eval's slope scenario the ground under the human's hands (the support body) is the
+    ramp's, raised (native MuJoCo's ray down onto the scene), and every robot foot collider lies before the ramp."""
+    import mujoco
+
+    env = carry.carry_env(carry.Scenario(obj, "follower", "slope", "nominal"), "student", 1, "cpu", 0, 10)
+    env.reset()
+    m, d = env.scene.model, mujoco.MjData(env.scene.model)
+    d.qpos[:] = env.world.qpos[0].numpy()
+    mujoco.mj_forward(m, d)
+    hands, ramp = d.xpos[env.support_body], m.geom("slope").id
+    down = mujoco.mju_rayGeom(
+        d.geom_xpos[ramp],
+        d.geom_xmat[ramp],
+        m.geom_size[ramp],
+        np.array([hands[0], hands[1], 2.0]),
+        np.array([0.0, 0.0, -1.0]),
+        m.geom_type[ramp],
+    )
+    start, tan = env.cfg.scene.slope_start, np.tan(np.radians(env.cfg.scene.slope_deg))
+    assert 2.0 - down == pytest.approx((hands[0] - start) * tan, abs=1e-5) and 2.0 - down > 0.02
+    feet = [g for g in range(m.ngeom) if m.geom_bodyid[g] in env.foot_bodies and m.geom_contype[g]]
+    assert feet and all(d.geom_xpos[g][0] + m.geom_rbound[g] < start for g in feet)
+
+
 class Holder:
     """A hand-built 'policy' that keeps the robot at its reset pose (moving it forward at `speed` once `go()` says
     so), by writing the state before each step; its actions are zeros."""

@@ -60,7 +60,10 @@ class SceneConfig:
     terrain: str = "flat"
     """One of TERRAINS."""
     slope_deg: float = 8.0
-    """Slope angle in degrees (terrain "slope": uphill along +x, starting 1 m ahead of the robot)."""
+    """Slope angle in degrees (terrain "slope": uphill along +x, from `slope_start`)."""
+    slope_start: float = 0.5
+    """Terrain "slope": x where the ramp starts, m: past the robot's toes at reset and short of every object's far
+    end (the box's is 0.84 m ahead), so every carry starts with the human on the ramp and the robot below it."""
     terrain_levels: int = 10
     """Tiled terrains: rows of tiles, from flat (level 0) to the hardest."""
     tile_size: float = 8.0
@@ -105,6 +108,8 @@ class SceneConfig:
             raise ValueError("terrain_levels must be at least 1, tile_size above 2 m, terrain_resolution positive")
         if self.timestep <= 0:
             raise ValueError(f"timestep must be positive, got {self.timestep}")
+        if self.slope_start < 0:
+            raise ValueError(f"slope_start must not be negative (the robot spawns on flat ground): {self.slope_start}")
 
 
 @dataclass
@@ -244,7 +249,7 @@ def _add_terrain(spec: mujoco.MjSpec, cfg: SceneConfig, grid: TerrainGrid | None
         add_heightfield(spec, grid, TERRAIN_CONTYPE)
     if cfg.terrain == "slope":
         angle = np.deg2rad(cfg.slope_deg)
-        half_len, half_thick, start = 5.0, 0.1, 1.0
+        half_len, half_thick, start = 5.0, 0.1, cfg.slope_start
         # top face passes through (start, 0, 0), rising along +x
         centre = np.array([start + half_len * np.cos(angle), 0.0, half_len * np.sin(angle)])
         centre -= half_thick * np.array([-np.sin(angle), 0.0, np.cos(angle)])

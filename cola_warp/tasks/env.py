@@ -209,9 +209,9 @@ class ColaEnv:
             self.obj_first_geom = 0
 
     def _ground(self) -> K_common.Ground:
-        """The ground as the kernels read it (the ramp of the slope terrain starts 1 m ahead of the robot)."""
+        """The ground as the kernels read it."""
         sc, grid, g = self.cfg.scene, self.scene.grid, K_common.Ground()
-        g.slope_start = 1.0
+        g.slope_start = sc.slope_start
         g.slope_tan = float(np.tan(np.deg2rad(sc.slope_deg))) if sc.terrain == "slope" else 0.0
         g.tiled = int(grid is not None)
         heights = grid.heights if grid is not None else np.zeros((2, 2))
