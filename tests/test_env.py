@@ -139,7 +139,7 @@ def test_a_reset_world_starts_with_zero_last_actions(scenes):
     assert torch.equal(env.t_last[0], torch.full((29,), clip)) and torch.equal(env.t_prev[0], torch.full((29,), clip))
     assert not env.t_last[1].any() and not env.t_prev[1].any()
     frames = obs["policy"][:, : env.cfg.history * K_obs.POLICY_FRAME].reshape(N, env.cfg.history, K_obs.POLICY_FRAME)
-    last_cols = frames[:, :, 2 * 29 + 6 :]
+    last_cols = frames[:, :, K_obs.LAST_ACTION :]
     assert not last_cols[1].any()
     assert torch.equal(last_cols[0, -1], torch.full((29,), clip))
     b = torch.full((N, 29), 0.5)

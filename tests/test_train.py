@@ -57,8 +57,7 @@ def test_fixed_learning_rate_is_kept_and_logged(chain, tmp_path):
 def test_episodes_start_at_random_steps(tmp_path, monkeypatch):
     """As in the release, training starts every world at a random step of its episode (uniform over the episode):
     the worlds' step counters differ, so their timeouts do not all come in the same step; the episode statistics
-    count from that step and the terrain curriculum leaves
-    such an episode's level alone."""
+    count from that step and the terrain curriculum leaves such an episode's level alone."""
     import cola_warp.train.runner as runner_module
     from cola_warp.train.stages import TrainArgs
 
