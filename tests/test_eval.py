@@ -29,6 +29,26 @@ def test_carry_table_is_deterministic(capsys):
     assert all(np.isfinite(v[0]) for v in heavy.values())
 
 
+def test_carry_eval_reads_how_long_each_world_lived():
+    """A limp robot (zero actions) fails within 3 s: the table's lived seconds are the mean over worlds of the steps
+    up to and including each world's first ending, counted here by stepping the same env by hand; its falls and
+    drops are those endings' flags."""
+    case = carry.Scenario("box", "follower", "flat", "nominal")
+    env = carry.carry_env(case, "student", 4, "cpu", 5, 10)
+    result = carry.rollout_metrics(env, zero_policy(env), 3.0)
+    env.reset()
+    first_end, reason = np.full(4, -1), np.zeros((4, 2), dtype=bool)
+    for k in range(int(round(3.0 / env.dt))):
+        _, _, done, _ = env.step(torch.zeros(4, 29))
+        for w in np.flatnonzero(done.numpy().astype(bool) & (first_end < 0)):
+            first_end[w], reason[w] = k, env.t_failures[w, :2].numpy() == 1
+    assert (first_end >= 0).all(), "the limp robots did not all fail within 3 s"
+    assert result["lived_s"] == pytest.approx(np.mean(first_end + 1) * env.dt, abs=1e-6)
+    assert result["lived_s"] < 3.0
+    assert result["fell"] == pytest.approx(reason[:, 0].mean())
+    assert result["dropped"] == pytest.approx(reason[:, 1].mean())
+
+
 @pytest.mark.parametrize("obj", list(carry.OBJECTS))
 def test_slope_scenario_starts_the_human_on_the_ramp_and_the_robot_below_it(obj):
     """At reset in the carry eval's slope scenario the ground under the human's hands (the support body) is the

@@ -3,7 +3,9 @@
 Per step of every alive world: Lin. Vel. |v_robot - v_human| (horizontal), Ang. Vel. |w_robot - w_human| (yaw),
 Height Err. |h_human end - h_robot end|, Avg E.F. |F_support-object| (horizontal); means over alive steps, then
 mean and spread (standard deviation) over seeds. Also the share of worlds whose episode ended in a fall or a
-dropped object. Physics nominal (no domain randomization), object length nominal.
+dropped object, and the seconds a world lived (the rollout's length for one that never failed): the per-step
+means cover only the steps before a failure, so a policy that fails early is read beside how long it lived.
+Physics nominal (no domain randomization), object length nominal.
 """
 
 from collections.abc import Callable
@@ -17,7 +19,7 @@ from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_confi
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
 
-METRICS = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force", "fell", "dropped")
+METRICS = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force", "fell", "dropped", "lived_s")
 MASSES = {"nominal": (1.0, 1.0), "heavy": (1.5, 1.5)}
 """Object mass factors: the training range's centre, and half again heavier than its default (outside every
 object's training range)."""
@@ -59,8 +61,10 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
     fell = torch.zeros_like(alive)
     dropped = torch.zeros_like(alive)
     sums, count = torch.zeros(4, device=dev), torch.zeros((), device=dev)
+    lived = torch.zeros(env.num_envs, device=dev)
     for _ in range(steps):
         obs, _, done, _ = env.step(policy(obs))
+        lived += alive  # a world lives the step it fails in
         ended = done.bool() & ~env.t_truncated.bool() & alive
         fell |= ended & (env.t_failures[:, 0] == 1)
         dropped |= ended & (env.t_failures[:, 1] == 1)
@@ -74,7 +78,8 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
         sums += (errs * live).sum(dim=1)
         count += live.sum()
     means = (sums / count.clamp(min=1)).tolist()
-    return dict(zip(METRICS, [*means, float(fell.float().mean()), float(dropped.float().mean())], strict=True))
+    shares = [float(fell.float().mean()), float(dropped.float().mean()), float(lived.mean()) * env.dt]
+    return dict(zip(METRICS, [*means, *shares], strict=True))
 
 
 def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, str], cases: list[Scenario],
@@ -104,12 +109,14 @@ def _spread(values: list[float]) -> tuple[float, float]:
 
 def markdown(results: dict[str, dict], by_scenario: bool = False) -> str:
     """The paper's table: one row per policy (means over scenarios ± the spread over seeds), optionally per scenario."""
-    head = "| policy | Lin. Vel. (m/s) | Ang. Vel. (rad/s) | Height Err. (m) | Avg E.F. (N) | fell | dropped |"
-    lines = [head, "|" + "---|" * 7]
+    head = (
+        "| policy | Lin. Vel. (m/s) | Ang. Vel. (rad/s) | Height Err. (m) | Avg E.F. (N) | fell | dropped | lived (s) |"
+    )
+    lines = [head, "|" + "---|" * 8]
 
     def row(label: str, r: dict) -> str:
-        cells = [f"{r[m][0]:.3f} ± {r[m][1]:.3f}" if m != "interaction_force" else f"{r[m][0]:.2f} ± {r[m][1]:.2f}"
-                 for m in METRICS]  # fmt: skip
+        cells = [f"{r[m][0]:.2f} ± {r[m][1]:.2f}" if m in ("interaction_force", "lived_s")
+                 else f"{r[m][0]:.3f} ± {r[m][1]:.3f}" for m in METRICS]  # fmt: skip
         return f"| {label} | " + " | ".join(cells) + " |"
 
     for name, res in results.items():
