@@ -245,8 +245,10 @@ def _swing_leg(scene, seconds=1.0) -> tuple[float, float]:
 
 
 def test_a_leg_swung_into_the_box_is_stopped():
-    stopped, hip_stopped = _swing_leg(build_scene(SceneConfig(object="box")))
-    through, hip_through = _swing_leg(build_scene(SceneConfig(object="box", object_meets_robot=False)))
+    # the palms clamp the box here (torquescale 1): held at two points only, it pivots up out of the thigh's way
+    clamp = dict(object="box", grasp_torquescale=1.0)
+    stopped, hip_stopped = _swing_leg(build_scene(SceneConfig(**clamp)))
+    through, hip_through = _swing_leg(build_scene(SceneConfig(**clamp, object_meets_robot=False)))
     # without the contact the thigh swings through the box almost to its target (-2.5 rad); with it, the box
     # stops the leg more than 0.3 rad short of that (MuJoCo's soft contact lets the 88 N m hip press a few cm in)
     assert through < 0 and hip_through < -2.3
@@ -418,3 +420,29 @@ def test_the_simulated_scene_has_no_sensors(scenes):
     assert mujoco.MjModel.from_xml_path(str(G1_XML)).nsensor > 0
     for obj in (None, "box"):
         assert scenes(obj).model.nsensor == 0, obj
+
+
+@pytest.mark.parametrize("obj", list(OBJECTS))
+def test_grasp_passes_forces_not_torques(obj):
+    """Native MuJoCo at the carry keyframe, under gravity, one step on: by default each palm weld's three angular
+    rows have an all-zero Jacobian and carry no torque (the palms hold points of the object), while its linear rows
+    act; the rigid clamp (torquescale 1) loads the wrists with a moment."""
+    torques = {}
+    for scale in (0.0, 1.0):
+        m = build_scene(SceneConfig(object=obj, grasp_torquescale=scale)).model
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        mujoco.mj_step(m, d)
+        mujoco.mj_forward(m, d)
+        eq = np.array([i for i in range(d.nefc) if d.efc_type[i] == mujoco.mjtConstraint.mjCNSTR_EQUALITY])
+        assert len(eq) == 12
+        jac = d.efc_J.reshape(d.nefc, m.nv)[eq].reshape(2, 6, m.nv)
+        f = d.efc_force[eq].reshape(2, 6)
+        assert (np.abs(jac[:, :3]).max(axis=(1, 2)) > 0.1).all()
+        if scale == 0.0:
+            assert np.abs(jac[:, 3:]).max() == 0.0
+        torques[scale] = np.linalg.norm(f[:, 3:], axis=1)
+    assert (torques[0.0] == 0.0).all(), torques
+    assert (torques[1.0] > 1e-3).all(), torques
+    with pytest.raises(ValueError, match="grasp_torquescale"):
+        SceneConfig(grasp_torquescale=1.5)

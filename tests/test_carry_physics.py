@@ -17,12 +17,14 @@ from cola_warp.tasks.env import ColaEnv
 N = 2
 
 
-def _anchored_steps(env: ColaEnv, steps: int, applied_vx: float | None = None) -> None:
-    """Steps with zero actions, the robot's pelvis held where it was at reset (the arms and legs stay PD-driven)."""
-    anchor = env.world.qpos[:, :7].clone()
+def _anchored_steps(env: ColaEnv, steps: int, applied_vx: float | None = None, whole_robot: bool = False) -> None:
+    """Steps with zero actions, the robot's pelvis held where it was at reset (the arms and legs stay PD-driven;
+    `whole_robot`: every robot joint held too)."""
+    nq, nv = (7 + 29, 6 + 29) if whole_robot else (7, 6)
+    anchor = env.world.qpos[:, :nq].clone()
     for _ in range(steps):
-        env.world.qpos[:, :7] = anchor
-        env.world.qvel[:, :6] = 0.0
+        env.world.qpos[:, :nq] = anchor
+        env.world.qvel[:, :nv] = 0.0
         if applied_vx is not None:
             env.t_applied[:, 0] = applied_vx
         _, _, done, _ = env.step(torch.zeros(N, 29))
@@ -31,12 +33,12 @@ def _anchored_steps(env: ColaEnv, steps: int, applied_vx: float | None = None) -
 
 @pytest.mark.parametrize("obj", ["box", "stretcher"])
 def test_the_coupling_is_not_rigid(obj, scenes):
-    """Robot anchored, the human commanded 0.15 m below the grasp: the human end follows it down while the robot
-    holds its end, so the object's ends differ by at least 0.10 m."""
+    """Robot held still (every joint), the human commanded 0.15 m below the grasp: the human end follows it down
+    while the robot's stays, so the object's ends differ by at least 0.10 m."""
     scene = scenes(obj)
     env = make_env(obj, scene=scene, decimation=1, commands=hold_commands(float(scene.robot_end[2]) - 0.15))
     env.reset()
-    _anchored_steps(env, int(2.5 / env.dt))
+    _anchored_steps(env, int(2.5 / env.dt), whole_robot=True)
     drop = env.t_carry_robot_end[:, 2] - env.t_carry_human_end[:, 2]
     assert torch.all(drop >= 0.10), drop
 

@@ -34,8 +34,9 @@ def test_carry_eval_reads_how_long_each_world_lived():
     up to and including each world's first ending, counted here by stepping the same env by hand; its falls and
     drops are those endings' flags."""
     case = carry.Scenario("box", "follower", "flat", "nominal")
-    env = carry.carry_env(case, "student", 4, "cpu", 5, 10)
-    result = carry.rollout_metrics(env, zero_policy(env), 3.0)
+    first = carry.carry_env(case, "student", 4, "cpu", 5, 10)
+    result = carry.rollout_metrics(first, zero_policy(first), 3.0)
+    env = carry.carry_env(case, "student", 4, "cpu", 5, 10)  # the same seed: the same goals
     env.reset()
     first_end, reason = np.full(4, -1), np.zeros((4, 2), dtype=bool)
     for k in range(int(round(3.0 / env.dt))):

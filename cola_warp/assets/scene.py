@@ -4,7 +4,8 @@ The robot starts in its "carry" keyframe (the public COLA release's pose: arms f
 other in front of the pelvis). The support body is a top-level free body standing in for the human's hands
 at the object's far end. The object hangs from it by a 6-DoF joint (3 slides + 3 hinges) with friction,
 damping and limits and no spring inside the limits, and is welded to both palms' grasp points at the reset
-pose (the G1 has no fingers: the welds are the grasp). The object collides with the floor and with the
+pose (the G1 has no fingers: the welds are the grasp; by default they pass forces only, see
+`SceneConfig.grasp_torquescale`). The object collides with the floor and with the
 robot's legs, torso and upper arms, not with the forearms and hands that hold it; the support body
 collides with nothing. Of the robot, only the feet stand on a tiled heightfield (MJWarp collides a heightfield prism
 by prism, and the other seventeen robot geoms cost as much there as the feet while only ever touching it in a
@@ -92,6 +93,11 @@ class SceneConfig:
     """Travel limits of the roll, pitch and yaw hinges, ± rad."""
     joint_friction: float = 0.5
     """Friction loss on each of the six object joints, N or N m."""
+    grasp_torquescale: float = 0.0
+    """Weight of the palm welds' angular part (MuJoCo's weld torquescale). 0: each palm holds a point of the object
+    (the paper's box between the hands): the welds pass forces only, the pair fixes the object's roll and yaw in the
+    hands and leaves it free to pivot about the line through both palms. 1: a rigid clamp, which loads each wrist
+    with the object's pitch moment (11 Nm within 0.26 s for the box, over the G1's 5 Nm wrist pitch and yaw limit)."""
     object_meets_robot: bool = True
     """The object collides with the robot's legs, torso and upper arms (off: only with the floor, for comparison)."""
     solver_iterations: int = 20
@@ -108,6 +114,8 @@ class SceneConfig:
             raise ValueError("terrain_levels must be at least 1, tile_size above 2 m, terrain_resolution positive")
         if self.timestep <= 0:
             raise ValueError(f"timestep must be positive, got {self.timestep}")
+        if not 0.0 <= self.grasp_torquescale <= 1.0:
+            raise ValueError(f"grasp_torquescale must lie in [0, 1], got {self.grasp_torquescale}")
         if self.slope_start < 0:
             raise ValueError(f"slope_start must not be negative (the robot spawns on flat ground): {self.slope_start}")
 
@@ -313,8 +321,9 @@ def _let_object_meet_robot(spec: mujoco.MjSpec) -> None:
             geom.conaffinity |= OBJECT_CONTYPE
 
 
-def _set_weld_relpose(spec: mujoco.MjSpec, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-    """Welds hold the palms where they are at the reset pose: relpose = pose of the object in the palm frame."""
+def _set_weld_relpose(spec: mujoco.MjSpec, model: mujoco.MjModel, data: mujoco.MjData, torquescale: float) -> None:
+    """Welds hold the palms where they are at the reset pose: relpose = pose of the object in the palm frame; the
+    angular part weighs `torquescale`."""
     obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
     for eq in spec.equalities:
         palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, eq.name1)
@@ -326,7 +335,7 @@ def _set_weld_relpose(spec: mujoco.MjSpec, model: mujoco.MjModel, data: mujoco.M
         mujoco.mju_negQuat(inv, data.xquat[palm])
         mujoco.mju_mulQuat(rel_quat, inv, data.xquat[obj])
         d = np.array(eq.data)
-        d[3:6], d[6:10], d[10] = rel_pos, rel_quat, 1.0
+        d[3:6], d[6:10], d[10] = rel_pos, rel_quat, torquescale
         eq.data = d
 
 
@@ -359,7 +368,7 @@ def build_scene(cfg: SceneConfig | None = None) -> Scene:
     data.qpos[:] = _carry_qpos(model)
     mujoco.mj_kinematics(model, data)
     if objects:
-        _set_weld_relpose(spec, model, data)
+        _set_weld_relpose(spec, model, data, cfg.grasp_torquescale)
     spec.add_key(name=KEYFRAME, qpos=data.qpos.copy(), ctrl=data.qpos[7:36].copy())
     model = _compile(spec)
     boxes = np.stack([o.boxes(grip) for o in objects]) if objects else np.zeros((0, MAX_BOXES, 7))
