@@ -12,7 +12,7 @@ from cola_warp.kernels import rewards as K_rew
 from cola_warp.kernels import state as K_state
 from cola_warp.kernels import support as K_sup
 from cola_warp.tasks.config import PushConfig, RandomizationConfig, ResetConfig, stage_config
-from cola_warp.tasks.env import ColaEnv
+from cola_warp.tasks.env import NUM_JOINTS, ColaEnv
 
 N = 2
 
@@ -20,7 +20,7 @@ N = 2
 def _anchored_steps(env: ColaEnv, steps: int, applied_vx: float | None = None, whole_robot: bool = False) -> None:
     """Steps with zero actions, the robot's pelvis held where it was at reset (the arms and legs stay PD-driven;
     `whole_robot`: every robot joint held too)."""
-    nq, nv = (7 + 29, 6 + 29) if whole_robot else (7, 6)
+    nq, nv = (7 + NUM_JOINTS, 6 + NUM_JOINTS) if whole_robot else (7, 6)
     anchor = env.world.qpos[:, :nq].clone()
     for _ in range(steps):
         env.world.qpos[:, :nq] = anchor

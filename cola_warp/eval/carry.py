@@ -78,8 +78,8 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
         sums += (errs * live).sum(dim=1)
         count += live.sum()
     means = (sums / count.clamp(min=1)).tolist()
-    shares = [float(fell.float().mean()), float(dropped.float().mean()), float(lived.mean()) * env.dt]
-    return dict(zip(METRICS, [*means, *shares], strict=True))
+    per_world = [float(fell.float().mean()), float(dropped.float().mean()), float(lived.mean()) * env.dt]
+    return dict(zip(METRICS, [*means, *per_world], strict=True))
 
 
 def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, str], cases: list[Scenario],
