@@ -12,7 +12,7 @@ from cola_warp.eval.__main__ import main
 from cola_warp.eval.wbc import PROBE_COMMANDS, PROBE_HEIGHT, evaluate_tracking, gait_probe, probe_commands, wbc_env
 from cola_warp.tasks.config import PushConfig, RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
-from cola_warp.viz.policy import zero_policy
+from cola_warp.viz.policy import load_policy, zero_policy
 
 WBC = Path(__file__).resolve().parent.parent / "checkpoints" / "wbc" / "latest.pt"
 
@@ -145,6 +145,46 @@ def test_force_ramp_detects_a_scripted_policy_starting_at_a_known_force():
     assert onset == pytest.approx(15.0, abs=0.2)
     held = Holder(env)  # never moves: no onset
     assert sweeps.onset_force(sweeps.force_ramp(env, held, seconds=2.0, max_force=24.0)) is None
+
+
+def test_carry_sweep_human_holds_its_end_but_pushes_nothing_sideways():
+    """In the carry sweep's env the human puts no horizontal force or yaw torque on the object (the support body's
+    applied wrench, read back every step of a WBC rollout under a forward palm force), carries its end with a
+    vertical force, and holds that end near its start height, level with the robot's palms at the keyframe."""
+    env = sweeps.sweep_env(2, "cpu", 1, 10, "box", "wbc", "follower")
+    start = float(env.scene.robot_end[2])
+    policy, _ = load_policy(WBC, env, "student")
+    wrenches, ends = [], []
+
+    def watched(obs):
+        wrenches.append(env.world.xfrc_applied[:, env.support_body].clone())
+        ends.append(env.t_carry_human_end[:, 2].clone())
+        return policy(obs)
+
+    sweeps.run(env, watched, 2.0, lambda t: (10.0, 0.0, 0.0))
+    w, h = torch.stack(wrenches[1:]), torch.stack(ends[1:])
+    assert torch.all(w[..., 0:2] == 0) and torch.all(w[..., 5] == 0)  # force x, y; torque about z
+    assert torch.all(w[..., 2] > 10.0)
+    assert torch.all(env.t_applied[:, :3] == 0) and torch.allclose(env.t_applied[:, 3], torch.tensor(start))
+    assert float((h - start).abs().max()) < 0.05  # a PD of 800 N/m: the end yields a few cm to the robot's pull
+
+
+def test_vertical_sweep_puts_the_force_on_each_palm():
+    """The paper's 10 N and 20 N are per palm: each palm's applied force reads the sweep's force, upward."""
+    env = sweeps.sweep_env(1, "cpu", 1, 10, "none")
+    seen = []
+
+    def policy(obs):
+        seen.append(env.world.xfrc_applied[0, list(env.hand_bodies), :3].clone())
+        return torch.zeros(1, 29)
+
+    sweeps.vertical(env, policy, forces=(10.0,), seconds=0.1)
+    assert torch.allclose(seen[-1], torch.tensor([[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]]))
+
+
+def test_sweep_refuses_a_teacher():
+    with pytest.raises(ValueError, match="teacher reads the human's intended velocity"):
+        sweeps.sweep_env(1, "cpu", 1, 10, "box", "teacher", "leader")
 
 
 def test_sweep_cli_writes_plots(tmp_path, capsys):

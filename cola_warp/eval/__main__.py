@@ -2,7 +2,7 @@
 
 - wbc: stage-1 tracking errors and survival, beside a robot that stands still;
 - carry: the paper's table (Lin. Vel., Ang. Vel., Height Err., Avg E.F., falls, drops) over a fixed scenario set;
-- sweep: the compliance sweeps (palm force ramp, upward palm forces) as PNG plots;
+- sweep: the compliance sweeps (palm force ramp, upward palm forces), carrying an object or alone, as PNG plots;
 - curves: learning curves of training runs from their progress.jsonl, as one PNG.
 Policies are `NAME=PATH` (an rsl-rl checkpoint or its ONNX export; the layout recorded in it picks the env).
 """
@@ -53,6 +53,8 @@ def _parser() -> OneLineParser:
     s.add_argument("--out", default="sweeps", help="folder for force_ramp.png and vertical.png")
     s.add_argument("--max-force", type=float, default=40.0, help="force at the end of the 10 s ramp, N")
     s.add_argument("--rrd", default=None, help="also write both sweeps as Rerun time series to this .rrd")
+    s.add_argument("--object", choices=[*OBJECTS, "none"], default="box",
+                   help="what the robot carries, its far end held by a passive human (none: alone)")  # fmt: skip
     lc = sub.add_parser("curves", help="learning curves of training runs (progress.jsonl) as one PNG")
     lc.add_argument("--run", action="append", required=True, metavar="NAME=PATH",
                     help="a run folder or its progress.jsonl; repeat for every run")  # fmt: skip
@@ -179,8 +181,9 @@ def _sweep(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     ramps, verticals, summary = {}, {}, {}
     for name, (path, layout) in named.items():
-        env = sweeps.sweep_env(args.num_envs, args.device, args.seed, layout["history"])
-        policy, _ = load_policy(path, env, "wbc" if layout["stage"] == "wbc" else "student")
+        env = sweeps.sweep_env(args.num_envs, args.device, args.seed, layout["history"], args.object,
+                               layout["stage"], layout["mode"])  # fmt: skip
+        policy, _ = load_policy(path, env, "wbc" if layout["stage"] == "wbc" and args.object == "none" else "student")
         ramps[name] = sweeps.force_ramp(env, policy, max_force=args.max_force)
         verticals[name] = sweeps.vertical(env, policy)
         last_2s = int(round(2.0 / env.dt))
@@ -192,7 +195,7 @@ def _sweep(args) -> int:
         sweeps.save_rrd(ramps, verticals, args.rrd)
     for name, s in summary.items():
         onset = "does not follow" if s["onset_force"] is None else f"follows from {s['onset_force']:.1f} N"
-        heights = ", ".join(f"{f:g} N up: {h:.3f} m" for f, h in s["height_under_force"].items())
+        heights = ", ".join(f"{f:g} N up on each palm: {h:.3f} m" for f, h in s["height_under_force"].items())
         print(f"{name}: {onset}; pelvis {heights}")
     print(f"plots: {out / 'force_ramp.png'}, {out / 'vertical.png'}" + (f"; Rerun: {args.rrd}" if args.rrd else ""))
     _write(args.json, summary)

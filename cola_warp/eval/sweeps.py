@@ -1,8 +1,13 @@
-"""The paper's compliance sweeps (Fig. 5), on the robot alone, commanded to stand at the nominal height:
+"""The paper's compliance sweeps (Fig. 5), commanded to stand:
 
 - force ramp: a horizontal force on the palms (half on each, along the robot's forward axis) rising linearly,
   the base's forward velocity against it, and the force at which the robot starts to follow;
-- vertical: constant upward palm forces, the pelvis height under each.
+- vertical: constant upward forces on each palm, the pelvis height under each.
+
+By default the robot carries an object whose far end a passive human holds (`PASSIVE_HUMAN`: it carries its end's
+weight at its start height and keeps its hands level, but puts no horizontal force or yaw torque on the object),
+so a carry student feels the object's weight as in training and the palm force alone moves the robot and what it
+carries; `object="none"` is the robot alone (stage-1 and student policies).
 Deterministic (the actor's mean), nominal physics, no pushes, no noise or delay.
 """
 
@@ -11,7 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from cola_warp.tasks.config import CommandConfig, PushConfig, RandomizationConfig, ResetConfig, stage_config
+from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.tasks.config import (
+    CommandConfig,
+    PushConfig,
+    RandomizationConfig,
+    ResetConfig,
+    SupportConfig,
+    stage_config,
+)
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
 
@@ -19,15 +32,37 @@ FOLLOW_SPEED = 0.1
 """A robot follows once its forward speed stays above this, m/s ..."""
 FOLLOW_SECONDS = 0.5
 """... for this long, s."""
+NOMINAL_HEIGHT = 0.7775
+"""The robot-alone sweep's height command, m (the keyframe's pelvis height)."""
+PASSIVE_HUMAN = SupportConfig(vel_kp=0.0, vel_ki=0.0, vel_kd=0.0, yaw_kp=0.0, yaw_kd=0.0, gain_range=(1.0, 1.0))
+"""The carry sweeps' human: height and level hold at nominal gains, no horizontal or yaw control."""
 
 
-def sweep_env(num_envs: int, device: str, seed: int, history: int | None, nominal_height: float = 0.7775) -> ColaEnv:
-    """The robot alone, commanded to stand still at `nominal_height` with its hands at the default grasp."""
-    stand = CommandConfig(vx=(0.0, 0.0), vy=(0.0, 0.0), wz=(0.0, 0.0), height=(nominal_height, nominal_height),
-                          standing_fraction=1.0, applied_noise=0.0, ee_cube=0.0, ee_cone=0.0)  # fmt: skip
-    return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed, commands=stand,
-                                resets=ResetConfig(joint_noise=0.0), pushes=PushConfig(max_force=0.0),
-                                randomization=RandomizationConfig.off()))  # fmt: skip
+def _standing(height: float) -> CommandConfig:
+    return CommandConfig(vx=(0.0, 0.0), vy=(0.0, 0.0), wz=(0.0, 0.0), height=(height, height), standing_fraction=1.0,
+                         applied_noise=0.0, ee_cube=0.0, ee_cone=0.0)  # fmt: skip
+
+
+def sweep_env(num_envs: int, device: str, seed: int, history: int | None, object: str = "none",
+              stage: str = "wbc", mode: str = "follower") -> ColaEnv:  # fmt: skip
+    """The env a policy of `stage` ("wbc" or "student", trained as `mode`) is swept in: the robot alone
+    (`object="none"`), or carrying `object` with the passive human holding its far end at the start height. A
+    teacher is refused: it reads the human's intended velocity and height, which say "stand still" here whatever
+    the palms feel (the paper sweeps the deployed, proprioceptive policies)."""
+    if stage == "teacher":
+        raise ValueError("a teacher reads the human's intended velocity, which a palm-force sweep does not set: "
+                         "sweep its student (or a stage-1 policy)")  # fmt: skip
+    quiet = dict(history=history, num_envs=num_envs, device=device, seed=seed, pushes=PushConfig(max_force=0.0),
+                 randomization=RandomizationConfig.off())  # fmt: skip
+    if object == "none":
+        return ColaEnv(stage_config("wbc", commands=_standing(NOMINAL_HEIGHT), resets=ResetConfig(joint_noise=0.0),
+                                    **quiet))  # fmt: skip
+    scene = build_scene(SceneConfig(object=object))
+    start = float(scene.robot_end[2])  # the human's end starts level with the robot's, and stays there
+    resets = ResetConfig(joint_noise=0.0, randomize_object=False, object_mass_range=(1.0, 1.0))
+    cfg = stage_config("student", object, "flat", "follower" if stage == "wbc" else mode, commands=_standing(start),
+                       resets=resets, support=PASSIVE_HUMAN, **quiet)  # fmt: skip
+    return ColaEnv(cfg, scene=scene)
 
 
 @dataclass(frozen=True)
@@ -80,8 +115,9 @@ def onset_force(trace: Trace, speed: float = FOLLOW_SPEED, hold: float = FOLLOW_
 
 
 def vertical(env: ColaEnv, policy: Policy, forces=(0.0, 10.0, 20.0), seconds: float = 5.0) -> dict[float, Trace]:
-    """Constant upward palm forces, one run each."""
-    return {f: run(env, policy, seconds, lambda t, f=f: (0.0, 0.0, f)) for f in forces}
+    """A constant upward force of each of `forces` on each palm (the paper's 10 N and 20 N), one run each; the
+    traces are keyed by the force on one palm."""
+    return {f: run(env, policy, seconds, lambda t, f=f: (0.0, 0.0, 2.0 * f)) for f in forces}
 
 
 def pyplot():
@@ -117,7 +153,7 @@ def plot_vertical(traces: dict[str, dict[float, Trace]], path: str) -> None:
     fig, axes = plt.subplots(1, len(traces), figsize=(4 * len(traces), 3.5), squeeze=False, sharey=True)
     for ax, (name, runs) in zip(axes[0], traces.items(), strict=True):
         for force, tr in runs.items():
-            ax.plot(tr.time, tr.height, label=f"{force:g} N up")
+            ax.plot(tr.time, tr.height, label=f"{force:g} N up on each palm")
         ax.set(title=name, xlabel="time (s)")
         ax.legend()
     axes[0][0].set_ylabel("pelvis height (m)")
