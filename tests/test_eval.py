@@ -291,6 +291,6 @@ def test_wbc_cli_defaults_to_the_shipped_policy(capsys, monkeypatch):
     assert main(["wbc", "--num-envs", "1", "--seconds", "0.1"]) == 0
     out = capsys.readouterr().out
     assert "the shipped" in out and "wbc.onnx" in out
-    monkeypatch.setattr(cli, "shipped_policy", lambda stage: None)
+    monkeypatch.setattr(cli, "shipped_policy", lambda stage, mode="leader": None)
     assert main(["wbc", "--num-envs", "1", "--seconds", "0.1"]) == 2
     assert "--checkpoint" in capsys.readouterr().err

@@ -159,15 +159,17 @@ def test_training_checkpoint_runs(tmp_path: Path) -> None:
 
 
 def test_shipped_policy_is_the_stages_own_onnx(tmp_path: Path) -> None:
-    """viz and eval default to the ONNX export named after the stage; another stage's policy is never taken."""
+    """viz and eval default to the ONNX export named after the stage (and the carry stages' mode); a policy of
+    another stage or mode is never taken."""
     from cola_warp.viz.policy import shipped_policy
 
-    assert shipped_policy("wbc", tmp_path / "missing") is None
-    for name in ("wbc.onnx", "wbc.pt", "wbc.json", "teacher_box.onnx"):
+    assert shipped_policy("wbc", directory=tmp_path / "missing") is None
+    for name in ("wbc.onnx", "wbc.pt", "wbc.json", "teacher_leader.onnx", "student_follower.pt"):
         (tmp_path / name).write_bytes(b"")
-    assert shipped_policy("wbc", tmp_path) == tmp_path / "wbc.onnx"
-    assert shipped_policy("teacher", tmp_path) == tmp_path / "teacher_box.onnx"
-    assert shipped_policy("student", tmp_path) is None
+    assert shipped_policy("wbc", "follower", tmp_path) == tmp_path / "wbc.onnx"
+    assert shipped_policy("teacher", "leader", tmp_path) == tmp_path / "teacher_leader.onnx"
+    assert shipped_policy("teacher", "follower", tmp_path) is None
+    assert shipped_policy("student", "follower", tmp_path) is None
 
 
 def test_the_shipped_stage1_policy_fits_todays_model() -> None:

@@ -35,11 +35,11 @@ def zero_policy(env: ColaEnv) -> Policy:
     return lambda obs: actions
 
 
-def shipped_policy(stage: str, directory: Path = POLICY_DIR) -> Path | None:
-    """The package's ONNX export for `stage` (`wbc.onnx`: a file whose name mentions it), or None when none ships
-    (another stage's policy is never taken: it reads other observations)."""
-    files = sorted(directory.glob("*.onnx")) if directory.is_dir() else []
-    return next((f for f in files if stage in f.stem), None)
+def shipped_policy(stage: str, mode: str = "leader", directory: Path = POLICY_DIR) -> Path | None:
+    """The package's ONNX export for `stage`: `wbc.onnx`, or `<stage>_<mode>.onnx` for the carry stages; None when
+    none ships (a policy of another stage or mode is never taken: it reads other observations)."""
+    path = directory / ("wbc.onnx" if stage == "wbc" else f"{stage}_{mode}.onnx")
+    return path if path.is_file() else None
 
 
 def _select_groups(obs: TensorDict, width: int, stage: str) -> tuple[str, ...]:
@@ -136,7 +136,7 @@ def load_onnx(path: Path, env: ColaEnv, stage: str) -> Policy:
 
 def load_policy(checkpoint: str | Path | None, env: ColaEnv, stage: str) -> tuple[Policy, str]:
     """The policy to roll out and a one-line description; None picks the shipped policy or zero actions."""
-    path = Path(checkpoint) if checkpoint is not None else shipped_policy(stage)
+    path = Path(checkpoint) if checkpoint is not None else shipped_policy(stage, env.cfg.mode)
     if path is None:
         return zero_policy(env), "zero actions (no shipped policy): PD targets at the keyframe, so the robot falls"
     if not path.is_file():
