@@ -374,6 +374,56 @@ def test_vanilla_mlp_starts_from_the_wbc_weights(chain, tmp_path):
         torch.testing.assert_close(value, expected[key])
 
 
+def test_widened_history_is_the_actor_on_the_newest_frames():
+    """An MLP actor on 2 frames + command, widened to a student on 5 frames: on random observations (and random
+    normalizer statistics) the student's output is the actor's on the student's newest 2 frames and command."""
+    from rsl_rl.models import MLPModel
+    from tensordict import TensorDict
+
+    from cola_warp.kernels.observations import COMMAND_DIM, POLICY_FRAME
+    from cola_warp.train.models import widened_history
+
+    g = torch.Generator().manual_seed(3)
+    F, C = POLICY_FRAME, COMMAND_DIM
+
+    def mlp(frames: int, hidden=(32, 16)) -> MLPModel:
+        obs = TensorDict({"policy": torch.zeros(1, frames * F + C)}, batch_size=[1])
+        return MLPModel(obs, {"actor": ["policy"]}, "actor", 29, list(hidden), "elu", obs_normalization=True)
+
+    actor, student = mlp(2), mlp(5)
+    state = actor.state_dict()
+    state["obs_normalizer._mean"] = torch.randn(1, 2 * F + C, generator=g)
+    state["obs_normalizer._std"] = 0.5 + torch.rand(1, 2 * F + C, generator=g)
+    state["obs_normalizer._var"] = state["obs_normalizer._std"] ** 2
+    actor.load_state_dict(state)
+    student.load_state_dict(widened_history(actor.state_dict(), student.state_dict()))
+    actor.eval(), student.eval()
+    x = torch.randn(8, 5 * F + C, generator=g)
+    with torch.no_grad():
+        wide = student(TensorDict({"policy": x}, batch_size=[8]))
+        narrow = actor(TensorDict({"policy": x[:, 3 * F :]}, batch_size=[8]))
+    torch.testing.assert_close(wide, narrow, atol=1e-5, rtol=1e-5)
+    with pytest.raises(ValueError, match="the two MLPs differ"):
+        widened_history(actor.state_dict(), mlp(5, hidden=(32, 8)).state_dict())
+
+
+@pytest.mark.parametrize("init", ["wbc", "random"])
+def test_student_starts_as_the_teachers_stage1_actor(chain, init):
+    """With --student-init wbc (the default) a fresh student acts as the teacher's frozen stage-1 base does on the
+    same env state; from random weights it does not."""
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    teacher = str(latest(chain["teacher"]))
+    runner, env = build(TrainArgs(stage="student", num_envs=3, device="cpu", base=teacher, student_init=init), None)
+    obs = runner.vec.get_observations()
+    with torch.no_grad():
+        student = runner.alg.get_policy().eval()(obs)
+        base = runner.alg.teacher.base(obs)
+    close = torch.allclose(student, base, atol=1e-4, rtol=1e-4)
+    assert close == (init == "wbc"), float((student - base).abs().max())
+
+
 def test_baseline_of_another_stage_is_refused(capsys):
     assert main(["wbc", *COMMON, "--baseline", "transformer"]) == 2
     assert "belongs to the student stage" in capsys.readouterr().err

@@ -13,7 +13,7 @@ import warp as wp
 
 from cola_warp.assets.scene import TERRAINS
 from cola_warp.cli import OneLineParser
-from cola_warp.train.stages import BASELINES, LR_SCHEDULES, STAGES, TrainArgs
+from cola_warp.train.stages import BASELINES, LR_SCHEDULES, STAGES, STUDENT_INITS, TrainArgs
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -43,6 +43,8 @@ def _parser() -> argparse.ArgumentParser:
         )
         s.add_argument("--reset-action-std", type=float, default=None,
                        help="PPO, with --resume: set the policy's action std to this on every joint")  # fmt: skip
+        s.add_argument("--student-init", choices=STUDENT_INITS, default=TrainArgs.student_init,
+                       help="student: start as the teacher's stage-1 actor (wbc) or from random weights")  # fmt: skip
         s.add_argument("--max-action-std", type=float, default=TrainArgs.max_action_std,
                        help="PPO: ceiling of every joint's action std")  # fmt: skip
         s.add_argument("--learning-rate", type=float, default=1e-3, help="PPO's initial (or fixed) rate")
@@ -102,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
                       save_interval=args.save_interval, torch_compile=args.torch_compile, tf32=args.tf32,
                       learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
                       max_seconds=args.max_seconds, reset_action_std=args.reset_action_std,
-                      max_action_std=args.max_action_std)  # fmt: skip
+                      max_action_std=args.max_action_std, student_init=args.student_init)  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)

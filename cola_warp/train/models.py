@@ -137,6 +137,37 @@ def with_goal(proprio: torch.Tensor, goal: torch.Tensor, at: int) -> torch.Tenso
     return torch.cat([proprio[:, :at], goal, proprio[:, at + goal.shape[1] :]], dim=1)
 
 
+def stage1_weights(teacher_actor: dict) -> dict:
+    """The stage-1 actor's weights held in a teacher's actor state: the residual (or goal-estimating) teacher's
+    frozen base (`base.*`), or a plain MLP teacher's own (the vanilla-MLP baseline)."""
+    base = {k.removeprefix("base."): v for k, v in teacher_actor.items() if k.startswith("base.")}
+    return base or teacher_actor
+
+
+def widened_history(actor: dict, student: dict, frame: int = POLICY_FRAME, command: int = COMMAND_DIM) -> dict:
+    """`student`'s state (an MLP actor on [L frames, newest last][command]) with `actor`'s weights on its newest
+    frames and command, zero first-layer weights on the older frames, and the normalizer's statistics of the oldest
+    frame `actor` reads copied to each older frame: the student's output is then `actor`'s on the newest frames."""
+    w_in, w_out = actor["mlp.0.weight"].shape[1], student["mlp.0.weight"].shape[1]
+    old = (w_out - w_in) // frame
+    mismatch = [k for k in student if k.startswith("mlp.") and k != "mlp.0.weight" and k in actor
+                and actor[k].shape != student[k].shape]  # fmt: skip
+    if (w_out - w_in) % frame or old < 0 or mismatch or set(student) - set(actor) - {"distribution.std_param"}:
+        raise ValueError(f"cannot start a student of input width {w_out} from an actor of width {w_in} "
+                         f"(layers {mismatch or 'unmatched'}): the two MLPs differ")  # fmt: skip
+    out = dict(student)
+    for key, value in actor.items():
+        if key.startswith("mlp.") and key != "mlp.0.weight":
+            out[key] = value.clone()
+    weight = actor["mlp.0.weight"]
+    out["mlp.0.weight"] = torch.cat([weight.new_zeros(weight.shape[0], old * frame), weight], dim=1)
+    for stat in ("_mean", "_var", "_std"):
+        x = actor[f"obs_normalizer.{stat}"]
+        out[f"obs_normalizer.{stat}"] = torch.cat([x[:, :frame].repeat(1, old), x], dim=1)
+    out["obs_normalizer.count"] = actor["obs_normalizer.count"].clone()
+    return out
+
+
 class TransformerStudentModel(MLPModel):
     """Baseline student: a transformer encoder over the history frames (one token each, plus the command),
     mean-pooled, then the MLP head."""

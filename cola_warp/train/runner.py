@@ -16,7 +16,7 @@ from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.train import checkpoints as ck
 from cola_warp.train.episodes import DeferredEpisodeBook
-from cola_warp.train.models import load_actor_state
+from cola_warp.train.models import load_actor_state, stage1_weights, widened_history
 from cola_warp.train.stages import TrainArgs, runner_config, task_config
 from cola_warp.train.vecenv import ColaVecEnv
 
@@ -206,6 +206,9 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     runner.logger.log = lambda **kw: runner._one_line_log(original, **kw)
     if a.stage == "student":
         runner.alg.load(base, {"teacher": True}, True)
+        if a.student_init == "wbc" and a.baseline != "transformer":
+            student = runner.alg.get_policy()
+            student.load_state_dict(widened_history(stage1_weights(base["actor_state_dict"]), student.state_dict()))
     elif a.stage == "teacher" and a.baseline == "vanilla_mlp":
         runner.alg.get_policy().load_state_dict(load_actor_state(a.base))  # PPO end-to-end from the WBC weights
     if run_dir:

@@ -8,6 +8,8 @@ BASELINES = ("none", "vanilla_mlp", "explicit_goal", "transformer")
 """Teacher-stage baselines: vanilla_mlp, explicit_goal; student-stage baseline: transformer."""
 LR_SCHEDULES = ("adaptive", "fixed")
 """PPO learning-rate schedules (rsl-rl's)."""
+STUDENT_INITS = ("wbc", "random")
+"""How a student MLP starts: as the teacher's stage-1 actor, or from random weights."""
 HIDDEN = [512, 256, 128]
 
 
@@ -56,6 +58,9 @@ class TrainArgs:
     reset_action_std: float | None = None
     """PPO, on resume: set the policy's action std to this on every joint (re-opens a converged policy's
     exploration, and takes back noise grown on joints that hardly matter); None keeps the checkpoint's."""
+    student_init: str = "wbc"
+    """Student (MLP): "wbc" starts it as the teacher's stage-1 actor on its newest frames (the residual teacher's
+    base; a plain teacher's own weights), so distillation learns what the teacher adds; "random" from scratch."""
     max_action_std: float = 1.0
     """PPO: ceiling of every joint's action std (rsl-rl's std_range). Where a joint's torque is saturated every
     sampled action acts the same, so no return tells the entropy bonus to stop: uncapped (and with targets then
@@ -90,6 +95,8 @@ class TrainArgs:
         stage_of = {"vanilla_mlp": "teacher", "explicit_goal": "teacher", "transformer": "student"}
         if self.baseline != "none" and stage_of[self.baseline] != self.stage:
             raise ValueError(f"baseline {self.baseline!r} belongs to the {stage_of[self.baseline]} stage")
+        if self.student_init not in STUDENT_INITS:
+            raise ValueError(f"unknown student-init {self.student_init!r}; choose one of {list(STUDENT_INITS)}")
         if self.stage != "wbc" and not self.base:
             prev = "a WBC" if self.stage == "teacher" else "a teacher"
             raise ValueError(f"stage {self.stage!r} needs --base: {prev} checkpoint")
