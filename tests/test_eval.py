@@ -182,9 +182,13 @@ def test_vertical_sweep_puts_the_force_on_each_palm():
     assert torch.allclose(seen[-1], torch.tensor([[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]]))
 
 
-def test_sweep_refuses_a_teacher():
+def test_sweep_refuses_a_policy_reading_privileged_state():
+    """A residual teacher reads the privileged group and is refused; a teacher-stage policy on proprioception alone
+    (the vanilla-MLP baseline) is swept in the teacher's env."""
     with pytest.raises(ValueError, match="teacher reads the human's intended velocity"):
-        sweeps.sweep_env(1, "cpu", 1, 10, "box", "teacher", "leader")
+        sweeps.sweep_env(1, "cpu", 1, 10, "box", "teacher", "leader", ("policy", "privileged"))
+    env = sweeps.sweep_env(1, "cpu", 1, 10, "box", "teacher", "follower", ("policy",))
+    assert "privileged" in env.obs.keys() and env.cfg.mode == "follower"
 
 
 def test_sweep_cli_writes_plots(tmp_path, capsys):

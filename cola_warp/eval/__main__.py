@@ -182,8 +182,9 @@ def _sweep(args) -> int:
     ramps, verticals, summary = {}, {}, {}
     for name, (path, layout) in named.items():
         env = sweeps.sweep_env(args.num_envs, args.device, args.seed, layout["history"], args.object,
-                               layout["stage"], layout["mode"])  # fmt: skip
-        policy, _ = load_policy(path, env, "wbc" if layout["stage"] == "wbc" and args.object == "none" else "student")
+                               layout["stage"], layout["mode"], tuple(layout.get("obs_groups") or ()))  # fmt: skip
+        alone = args.object == "none"
+        policy, _ = load_policy(path, env, "wbc" if alone else "teacher" if layout["stage"] == "teacher" else "student")
         ramps[name] = sweeps.force_ramp(env, policy, max_force=args.max_force)
         verticals[name] = sweeps.vertical(env, policy)
         last_2s = int(round(2.0 / env.dt))

@@ -7,7 +7,7 @@
 By default the robot carries an object whose far end a passive human holds (`PASSIVE_HUMAN`: it carries its end's
 weight at its start height and keeps its hands level, but puts no horizontal force or yaw torque on the object),
 so a carry student feels the object's weight as in training and the palm force alone moves the robot and what it
-carries; `object="none"` is the robot alone (stage-1 and student policies).
+carries; `object="none"` is the robot alone.
 Deterministic (the actor's mean), nominal physics, no pushes, no noise or delay.
 """
 
@@ -44,14 +44,15 @@ def _standing(height: float) -> CommandConfig:
 
 
 def sweep_env(num_envs: int, device: str, seed: int, history: int | None, object: str = "none",
-              stage: str = "wbc", mode: str = "follower") -> ColaEnv:  # fmt: skip
-    """The env a policy of `stage` ("wbc" or "student", trained as `mode`) is swept in: the robot alone
-    (`object="none"`), or carrying `object` with the passive human holding its far end at the start height. A
-    teacher is refused: it reads the human's intended velocity and height, which say "stand still" here whatever
+              stage: str = "wbc", mode: str = "follower", reads: tuple[str, ...] = ("policy",)) -> ColaEnv:  # fmt: skip
+    """The env a policy of `stage`, trained as `mode` and reading the observation groups `reads`, is swept in: the
+    robot alone (`object="none"`), or carrying `object` with the passive human holding its far end at the start
+    height, in its own stage's env (a stage-1 policy in the student's). A policy that reads the privileged group (a
+    teacher) is refused: it reads the human's intended velocity and height, which say "stand still" here whatever
     the palms feel (the paper sweeps the deployed, proprioceptive policies)."""
-    if stage == "teacher":
+    if "privileged" in reads:
         raise ValueError("a teacher reads the human's intended velocity, which a palm-force sweep does not set: "
-                         "sweep its student (or a stage-1 policy)")  # fmt: skip
+                         "sweep its student (or a proprioceptive policy)")  # fmt: skip
     quiet = dict(history=history, num_envs=num_envs, device=device, seed=seed, pushes=PushConfig(max_force=0.0),
                  randomization=RandomizationConfig.off())  # fmt: skip
     if object == "none":
@@ -60,7 +61,8 @@ def sweep_env(num_envs: int, device: str, seed: int, history: int | None, object
     scene = build_scene(SceneConfig(object=object))
     start = float(scene.robot_end[2])  # the human's end starts level with the robot's, and stays there
     resets = ResetConfig(joint_noise=0.0, randomize_object=False, object_mass_range=(1.0, 1.0))
-    cfg = stage_config("student", object, "flat", "follower" if stage == "wbc" else mode, commands=_standing(start),
+    carry = "teacher" if stage == "teacher" else "student"
+    cfg = stage_config(carry, object, "flat", "follower" if stage == "wbc" else mode, commands=_standing(start),
                        resets=resets, support=PASSIVE_HUMAN, **quiet)  # fmt: skip
     return ColaEnv(cfg, scene=scene)
 

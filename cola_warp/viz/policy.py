@@ -56,7 +56,8 @@ def _concat(obs: TensorDict, groups: Sequence[str]) -> torch.Tensor:
 
 
 def checkpoint_layout(path: str | Path) -> dict | None:
-    """The layout (stage, mode, history) a cola_warp checkpoint or export was trained with, if it records one."""
+    """The layout (stage, mode, history) a cola_warp checkpoint or export was trained with, if it records one, and
+    the observation groups its actor reads (`obs_groups`, where recorded)."""
     if Path(path).suffix == ".onnx":
         try:
             import onnx
@@ -65,13 +66,17 @@ def checkpoint_layout(path: str | Path) -> dict | None:
         except Exception:  # noqa: BLE001 - load_onnx reports unreadable files
             return None
         keys = ("stage", "mode", "history")
-        return {k: json.loads(meta[k]) for k in keys} if all(k in meta for k in keys) else None
+        if not all(k in meta for k in keys):
+            return None
+        return {k: json.loads(meta[k]) for k in keys} | {"obs_groups": json.loads(meta.get("obs_groups", "null"))}
     try:
         ckpt = read(path)
     except ValueError:  # load_pt reports unreadable files
         return None
     infos = ckpt.get("infos")
-    return infos.get("layout") if isinstance(infos, dict) else None
+    if not isinstance(infos, dict) or "layout" not in infos:
+        return None
+    return infos["layout"] | {"obs_groups": infos.get("actor_obs_groups")}
 
 
 def load_actor(path: str | Path, env: ColaEnv, stage: str) -> torch.nn.Module:
