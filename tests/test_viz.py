@@ -172,17 +172,20 @@ def test_shipped_policy_is_the_stages_own_onnx(tmp_path: Path) -> None:
     assert shipped_policy("student", "follower", tmp_path) is None
 
 
-@pytest.mark.parametrize("name", ["teacher_follower", "teacher_leader"])
+@pytest.mark.parametrize("name", ["teacher_follower", "teacher_leader", "student_follower", "student_leader",
+                                  "vanilla_mlp"])  # fmt: skip
 def test_the_shipped_carry_policies_fit_todays_env(name: str) -> None:
-    """Each shipped carry export is found for its stage and mode, and was made for this robot and env: joints,
-    default pose, gains, action scale, control period and observation widths are the env's; it acts finitely."""
+    """Each shipped carry export is found for its stage and mode (a baseline is run by path only), and was made for
+    this robot and env: joints, default pose, gains, action scale, control period and observation widths are the
+    env's; it acts finitely."""
     from cola_warp.tasks import ColaEnv
     from cola_warp.viz.policy import POLICY_DIR, load_policy, shipped_policy
     from cola_warp.viz.rollout import make_config
 
     meta = json.loads((POLICY_DIR / f"{name}.json").read_text())
-    stage, mode = meta["stage"], meta["mode"]
-    assert f"{stage}_{mode}" == name and shipped_policy(stage, mode) == POLICY_DIR / f"{name}.onnx"
+    stage, mode, path = meta["stage"], meta["mode"], POLICY_DIR / f"{name}.onnx"
+    if name != "vanilla_mlp":
+        assert f"{stage}_{mode}" == name and shipped_policy(stage, mode) == path
     env = ColaEnv(make_config(stage, "box", "flat", mode, 2, "cpu", 0, meta["history"]))
     m = env.scene.model
     assert meta["joint_names"] == env.joint_names
@@ -191,8 +194,8 @@ def test_the_shipped_carry_policies_fit_todays_env(name: str) -> None:
     np.testing.assert_allclose(meta["action_scale"], env.action_scale, atol=1e-9)
     assert meta["policy_dt"] == pytest.approx(env.dt)
     assert all(meta["obs_dims"][g] == env.obs[g].shape[1] for g in meta["obs_groups"])
-    policy, description = load_policy(None, env, stage)
-    assert str(POLICY_DIR / f"{name}.onnx") in description
+    policy, description = load_policy(path, env, stage)
+    assert str(path) in description
     actions = policy(env.obs)
     assert actions.shape == (2, 29) and torch.isfinite(actions).all() and actions.abs().max() > 0.01
 
