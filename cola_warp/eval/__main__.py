@@ -209,9 +209,12 @@ def _curves(args) -> int:
     for name, run in runs.items():
         last = {k: run[k][np.isfinite(run[k])][-1] for k in plotted if k in run and np.isfinite(run[k]).any()}
         cells = ", ".join(f"{k} {v:.4g}" for k, v in last.items())
-        met = curves.first_meeting(run, curves.STAGE1_GOALS, args.smooth)
-        goal = "never" if met is None else f"at iteration {met[0]} ({met[1] / 60:.1f} min in)"
-        print(f"{name}: {int(np.nanmax(run['it']))} iterations; last: {cells}; stage-1 tracking goals met: {goal}")
+        line = f"{name}: {int(np.nanmax(run['it']))} iterations; last: {cells}"
+        if "metric_interaction_force" not in run:  # stage 1 (the carry stages log the interaction force)
+            met = curves.first_meeting(run, curves.STAGE1_GOALS, args.smooth)
+            when = "never" if met is None else f"at iteration {met[0]} ({met[1] / 60:.1f} min in)"
+            line += f"; stage-1 tracking goals met: {when}"
+        print(line)
     print(f"plot: {args.out}")
     return 0
 
