@@ -164,7 +164,7 @@ def _probe(args, history: int | None, policy: Policy) -> dict:
 
 def _carry(args) -> int:
     named = _named(args.policy)
-    stage = {n: "teacher" if lay["stage"] == "teacher" else "student" for n, (_, lay) in named.items()}
+    stage = {n: carry.env_stage(lay["stage"]) for n, (_, lay) in named.items()}
     cases = carry.scenarios(tuple(args.objects), tuple(args.modes), tuple(args.terrains), tuple(args.masses))
     results = carry.evaluate({n: _loader(p, stage[n]) for n, (p, _) in named.items()}, stage, cases, args.seeds,
                              args.num_envs, args.seconds, args.device,
@@ -183,8 +183,7 @@ def _sweep(args) -> int:
     for name, (path, layout) in named.items():
         env = sweeps.sweep_env(args.num_envs, args.device, args.seed, layout["history"], args.object,
                                layout["stage"], layout["mode"], tuple(layout.get("obs_groups") or ()))  # fmt: skip
-        alone = args.object == "none"
-        policy, _ = load_policy(path, env, "wbc" if alone else "teacher" if layout["stage"] == "teacher" else "student")
+        policy, _ = load_policy(path, env, "wbc" if args.object == "none" else carry.env_stage(layout["stage"]))
         ramps[name] = sweeps.force_ramp(env, policy, max_force=args.max_force)
         verticals[name] = sweeps.vertical(env, policy)
         last_2s = int(round(2.0 / env.dt))

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from cola_warp.assets.objects import OBJECTS
+from cola_warp.assets.scene import Scene
 from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
@@ -45,10 +46,20 @@ def scenarios(objects=tuple(OBJECTS), modes=("follower", "leader"), terrains=("f
     return [Scenario(o, m, t, w) for o in objects for m in modes for t in terrains for w in masses]
 
 
-def carry_env(s: Scenario, stage: str, num_envs: int, device: str, seed: int, history: int | None) -> ColaEnv:
+def env_stage(stage: str) -> str:
+    """The carry env a policy of `stage` runs in: the teacher's (privileged groups), else the student's
+    (proprioception; a stage-1 policy there is the Locomotion baseline)."""
+    return "teacher" if stage == "teacher" else "student"
+
+
+def carry_env(s: Scenario, stage: str, num_envs: int, device: str, seed: int, history: int | None,
+              scene: Scene | None = None, **overrides) -> ColaEnv:  # fmt: skip
+    """The scenario's env at nominal physics (`overrides`: further TaskConfig fields; `scene`: the scene already
+    built for it)."""
     resets = ResetConfig(joint_noise=0.0, randomize_object=False, object_mass_range=MASSES[s.mass])
     return ColaEnv(stage_config(stage, s.object, s.terrain, s.mode, history, num_envs=num_envs, device=device,
-                                seed=seed, resets=resets, randomization=RandomizationConfig.off()))  # fmt: skip
+                                seed=seed, resets=resets, randomization=RandomizationConfig.off(), **overrides),
+                   scene=scene)  # fmt: skip
 
 
 @torch.inference_mode()

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.eval.carry import Scenario, carry_env, env_stage
 from cola_warp.tasks.config import (
     CommandConfig,
     PushConfig,
@@ -53,18 +54,16 @@ def sweep_env(num_envs: int, device: str, seed: int, history: int | None, object
     if "privileged" in reads:
         raise ValueError("a teacher reads the human's intended velocity, which a palm-force sweep does not set: "
                          "sweep its student (or a proprioceptive policy)")  # fmt: skip
-    quiet = dict(history=history, num_envs=num_envs, device=device, seed=seed, pushes=PushConfig(max_force=0.0),
-                 randomization=RandomizationConfig.off())  # fmt: skip
     if object == "none":
-        return ColaEnv(stage_config("wbc", commands=_standing(NOMINAL_HEIGHT), resets=ResetConfig(joint_noise=0.0),
-                                    **quiet))  # fmt: skip
+        return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed,
+                                    commands=_standing(NOMINAL_HEIGHT), resets=ResetConfig(joint_noise=0.0),
+                                    pushes=PushConfig(max_force=0.0),
+                                    randomization=RandomizationConfig.off()))  # fmt: skip
     scene = build_scene(SceneConfig(object=object))
     start = float(scene.robot_end[2])  # the human's end starts level with the robot's, and stays there
-    resets = ResetConfig(joint_noise=0.0, randomize_object=False, object_mass_range=(1.0, 1.0))
-    carry = "teacher" if stage == "teacher" else "student"
-    cfg = stage_config(carry, object, "flat", "follower" if stage == "wbc" else mode, commands=_standing(start),
-                       resets=resets, support=PASSIVE_HUMAN, **quiet)  # fmt: skip
-    return ColaEnv(cfg, scene=scene)
+    case = Scenario(object, "follower" if stage == "wbc" else mode, "flat", "nominal")
+    return carry_env(case, env_stage(stage), num_envs, device, seed, history, scene, commands=_standing(start),
+                     support=PASSIVE_HUMAN)  # fmt: skip
 
 
 @dataclass(frozen=True)
