@@ -214,6 +214,60 @@ def test_resume_from_a_slim_checkpoint(chain, tmp_path, stage, capsys):
     assert torch.load(latest(run), weights_only=False)["iter"] == torch.load(source, weights_only=False)["iter"] + 2
 
 
+def test_fingerprint_names_a_state_dict_by_its_values():
+    from cola_warp.train.checkpoints import fingerprint
+
+    rng = np.random.default_rng(0)
+    state = {"b": torch.tensor(rng.normal(size=(3, 2)), dtype=torch.float32), "a": torch.arange(4)}
+    same = {"a": torch.arange(4), "b": state["b"].clone()}
+    assert fingerprint(state) == fingerprint(same) and len(fingerprint(state)) == 16
+    nudged = {**same, "b": same["b"].clone()}
+    nudged["b"][1, 0] = torch.nextafter(nudged["b"][1, 0], torch.tensor(1e9))  # one float, one ulp
+    assert fingerprint(nudged) != fingerprint(state)
+    assert fingerprint({"c": state["b"], "a": state["a"]}) != fingerprint(state)  # names count too
+
+
+def test_slim_student_leaves_its_teacher_to_the_base(chain, tmp_path, capsys):
+    """A student's slim checkpoint holds no copy of its frozen teacher (half its size; `--base` holds the teacher),
+    only its fingerprint. A resume takes the student from the file and the teacher from `--base`; under another
+    teacher it says so; the export of the slim file acts as the full one's."""
+    from cola_warp.train.checkpoints import TEACHER_KEY, fingerprint, read, slim
+
+    full = read(latest(chain["student"]))
+    path = slim(latest(chain["student"]), tmp_path / "slim.pt")
+    kept = read(path)
+    assert TEACHER_KEY not in kept and "student_state_dict" in kept
+    assert kept["infos"]["teacher_fingerprint"] == fingerprint(full[TEACHER_KEY])
+    assert path.stat().st_size < 0.6 * latest(chain["student"]).stat().st_size
+
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    args = TrainArgs(stage="student", num_envs=4, device="cpu", max_iterations=100, base=str(latest(chain["teacher"])))
+    runner, _ = build(args, None)
+    runner.load_resume(str(path))
+    state = runner.alg.save()
+    for name, value in full["student_state_dict"].items():
+        torch.testing.assert_close(state["student_state_dict"][name], value, rtol=0, atol=0)
+    assert fingerprint(state[TEACHER_KEY]) == kept["infos"]["teacher_fingerprint"]
+    assert "distilled from teacher" not in capsys.readouterr().out
+
+    other = read(latest(chain["teacher"]))
+    other["actor_state_dict"]["mlp.0.bias"] = other["actor_state_dict"]["mlp.0.bias"] + 0.1
+    torch.save(other, tmp_path / "other_teacher.pt")
+    runner, _ = build(replace(args, base=str(tmp_path / "other_teacher.pt")), None)
+    runner.load_resume(str(path))
+    assert f"distilled from teacher {kept['infos']['teacher_fingerprint']}" in capsys.readouterr().out
+
+    (tmp_path / "config.json").write_text((chain["student"] / "config.json").read_text())  # export reads it
+    for name, source in (("full", latest(chain["student"])), ("slim", path)):
+        assert main(["export", str(source), "--out", str(tmp_path / name)]) == 0
+    width = sum(json.loads((tmp_path / "full" / "policy.json").read_text())["obs_dims"].values())
+    x = torch.randn(3, width)
+    full_jit, slim_jit = (torch.jit.load(str(tmp_path / n / "policy.pt")) for n in ("full", "slim"))
+    torch.testing.assert_close(slim_jit(x), full_jit(x), rtol=0, atol=0)
+
+
 def test_teacher_checkpoint_is_refused_as_wbc_base(chain, tmp_path, capsys):
     base = latest(chain["teacher"])
     assert main(["teacher", *COMMON, "--run-dir", str(tmp_path), "--base", str(base)]) == 2

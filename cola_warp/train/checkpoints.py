@@ -1,5 +1,6 @@
 """Checkpoints: atomic writes, the run's layout recorded, mismatches named on load."""
 
+import hashlib
 import os
 from pathlib import Path
 
@@ -41,24 +42,58 @@ def read(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
 
 
 OPTIMIZER_KEYS = ("optimizer_state_dict", "rnd_optimizer_state_dict")
+TEACHER_KEY = "teacher_state_dict"
+"""A student checkpoint's copy of its frozen teacher: the `--base` checkpoint holds it, a student run loads it from
+there at build, so the slim form leaves it out and keeps its fingerprint."""
+
+
+def fingerprint(state: dict[str, torch.Tensor]) -> str:
+    """16 hex digits of a SHA-256 over a state dict's names, shapes, dtypes and values (sorted by name)."""
+    digest = hashlib.sha256()
+    for name in sorted(state):
+        value = state[name].detach().cpu().contiguous()
+        digest.update(f"{name}:{tuple(value.shape)}:{value.dtype}".encode())
+        digest.update(value.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()[:16]
 
 
 def slim(path: str | Path, out: str | Path) -> Path:
     """Writes the checkpoint without its optimizer moments (weights, normalizers, iteration, layout, RNG stay): the
-    form kept in git for resuming on a later machine. A resume from it restarts Adam's moments at zero."""
+    form kept in git for resuming on a later machine. A resume from it restarts Adam's moments at zero. A student's
+    frozen teacher is left out too (its `--base` holds it); `infos["teacher_fingerprint"]` names the one it had."""
     ckpt = read(path)
+    kept = {k: v for k, v in ckpt.items() if k not in (*OPTIMIZER_KEYS, TEACHER_KEY)}
+    if TEACHER_KEY in ckpt and "student_state_dict" in ckpt:
+        kept["infos"] = {**ckpt["infos"], "teacher_fingerprint": fingerprint(ckpt[TEACHER_KEY])}
+    elif TEACHER_KEY in ckpt:
+        kept[TEACHER_KEY] = ckpt[TEACHER_KEY]
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    atomic_save({k: v for k, v in ckpt.items() if k not in OPTIMIZER_KEYS}, out)
+    atomic_save(kept, out)
     return Path(out)
 
 
 def resume_parts(ckpt: dict) -> dict | None:
     """What rsl-rl's `alg.load` should read on resume: everything (None) when the optimizer was saved, else the
-    networks and the iteration."""
+    networks and the iteration (a student's teacher only where the checkpoint holds one; else it is the `--base`
+    teacher the run was built with)."""
     if "optimizer_state_dict" in ckpt:
         return None
-    parts = ("student", "teacher") if "student_state_dict" in ckpt else ("actor", "critic")
-    return {**dict.fromkeys(parts, True), "iteration": True}
+    if "student_state_dict" in ckpt:
+        return {"student": True, "teacher": TEACHER_KEY in ckpt, "iteration": True}
+    return {"actor": True, "critic": True, "iteration": True}
+
+
+def teacher_note(ckpt: dict, teacher: dict[str, torch.Tensor], path: str | Path) -> str | None:
+    """A line when a slim student resumes under a teacher other than the one it was distilled from (a legitimate
+    warm start from a newer teacher, but one a user should see); None when it is the same or not recorded."""
+    had = (ckpt.get("infos") or {}).get("teacher_fingerprint")
+    now = fingerprint(teacher)
+    if had is None or had == now:
+        return None
+    return (
+        f"{path} was distilled from teacher {had}; this run's --base teacher is {now}: the student goes on "
+        "learning from the new teacher"
+    )
 
 
 def check_layout(ckpt: dict, expected: dict, path: str, stage_from: str | None = None) -> None:

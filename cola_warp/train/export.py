@@ -51,7 +51,7 @@ def export_checkpoint(checkpoint: str | Path, out: str | Path | None = None, nam
         raise ValueError(f"{checkpoint} is not a cola_warp checkpoint (no layout recorded)")
     args = _args_of(checkpoint, ckpt)
     runner, env = build(args, None)
-    runner.load(str(checkpoint), {"actor": True, "student": True, "teacher": True}, strict=True, map_location="cpu")
+    runner.alg.load(ckpt, {"student": True} if args.stage == "student" else {"actor": True}, True)
     policy = runner.alg.get_policy()
     group_key = "student" if args.stage == "student" else "actor"
     groups = runner.cfg["obs_groups"][group_key]

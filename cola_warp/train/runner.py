@@ -56,6 +56,10 @@ class _Checkpointing:
         if parts is not None:
             print(f"[{self.layout['stage']}] {path} holds no optimizer moments: Adam restarts from zero", flush=True)
         self.alg.load(ckpt, parts, True)
+        if "student_state_dict" in ckpt and ck.TEACHER_KEY not in ckpt:
+            note = ck.teacher_note(ckpt, self.alg.save()[ck.TEACHER_KEY], path)
+            if note:
+                print(f"[{self.layout['stage']}] {note}", flush=True)
         if parts is not None and self.cfg["algorithm"].get("schedule") == "adaptive":
             self._restart_adaptive_rate()
         self.current_learning_iteration = ckpt["iter"] + 1
