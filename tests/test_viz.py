@@ -172,20 +172,30 @@ def test_shipped_policy_is_the_stages_own_onnx(tmp_path: Path) -> None:
     assert shipped_policy("student", "follower", tmp_path) is None
 
 
-@pytest.mark.parametrize("name", ["teacher_follower", "teacher_leader", "student_follower", "student_leader",
-                                  "vanilla_mlp"])  # fmt: skip
+SHIPPED_CARRY = sorted(p.stem for p in (Path(__file__).parents[1] / "cola_warp" / "policies").glob("*.json")
+                       if p.stem != "wbc")  # fmt: skip
+
+
+def test_every_carry_stage_and_mode_ships_a_policy() -> None:
+    assert {"teacher_follower", "teacher_leader", "student_follower", "student_leader"} <= set(SHIPPED_CARRY)
+
+
+@pytest.mark.parametrize("name", SHIPPED_CARRY)
 def test_the_shipped_carry_policies_fit_todays_env(name: str) -> None:
-    """Each shipped carry export is found for its stage and mode (a baseline is run by path only), and was made for
-    this robot and env: joints, default pose, gains, action scale, control period and observation widths are the
-    env's; it acts finitely."""
+    """Each shipped carry export is found for its stage and mode (a baseline or variant, such as a History-10
+    student, is run by path only and never taken as its stage's default), and was made for this robot and env:
+    joints, default pose, gains, action scale, control period and observation widths are the env's; it acts
+    finitely."""
     from cola_warp.tasks import ColaEnv
     from cola_warp.viz.policy import POLICY_DIR, load_policy, shipped_policy
     from cola_warp.viz.rollout import make_config
 
     meta = json.loads((POLICY_DIR / f"{name}.json").read_text())
     stage, mode, path = meta["stage"], meta["mode"], POLICY_DIR / f"{name}.onnx"
-    if name != "vanilla_mlp":
-        assert f"{stage}_{mode}" == name and shipped_policy(stage, mode) == path
+    if name == f"{stage}_{mode}":
+        assert shipped_policy(stage, mode) == path
+    else:
+        assert shipped_policy(stage, mode) != path
     env = ColaEnv(make_config(stage, "box", "flat", mode, 2, "cpu", 0, meta["history"]))
     m = env.scene.model
     assert meta["joint_names"] == env.joint_names
