@@ -62,11 +62,10 @@ def slim(path: str | Path, out: str | Path) -> Path:
     form kept in git for resuming on a later machine. A resume from it restarts Adam's moments at zero. A student's
     frozen teacher is left out too (its `--base` holds it); `infos["teacher_fingerprint"]` names the one it had."""
     ckpt = read(path)
-    kept = {k: v for k, v in ckpt.items() if k not in (*OPTIMIZER_KEYS, TEACHER_KEY)}
-    if TEACHER_KEY in ckpt and "student_state_dict" in ckpt:
+    student = "student_state_dict" in ckpt
+    kept = {k: v for k, v in ckpt.items() if k not in OPTIMIZER_KEYS and not (student and k == TEACHER_KEY)}
+    if student and TEACHER_KEY in ckpt:
         kept["infos"] = {**ckpt["infos"], "teacher_fingerprint": fingerprint(ckpt[TEACHER_KEY])}
-    elif TEACHER_KEY in ckpt:
-        kept[TEACHER_KEY] = ckpt[TEACHER_KEY]
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     atomic_save(kept, out)
     return Path(out)
