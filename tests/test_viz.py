@@ -18,6 +18,7 @@ from rerun.chunk import RrdReader
 
 from cola_warp.viz.cli import main
 from cola_warp.viz.geometry import mat_to_quat_xyzw
+from cola_warp.viz.policy import POLICY_DIR
 from cola_warp.viz.rollout import save_rollout_rrd
 
 SECONDS, DT = 0.2, 0.02
@@ -172,8 +173,7 @@ def test_shipped_policy_is_the_stages_own_onnx(tmp_path: Path) -> None:
     assert shipped_policy("student", "follower", tmp_path) is None
 
 
-SHIPPED_CARRY = sorted(p.stem for p in (Path(__file__).parents[1] / "cola_warp" / "policies").glob("*.json")
-                       if p.stem != "wbc")  # fmt: skip
+SHIPPED_CARRY = sorted(p.stem for p in POLICY_DIR.glob("*.json") if p.stem != "wbc")
 
 
 def test_every_carry_stage_and_mode_ships_a_policy() -> None:
@@ -187,7 +187,7 @@ def test_the_shipped_carry_policies_fit_todays_env(name: str) -> None:
     joints, default pose, gains, action scale, control period and observation widths are the env's; it acts
     finitely."""
     from cola_warp.tasks import ColaEnv
-    from cola_warp.viz.policy import POLICY_DIR, load_policy, shipped_policy
+    from cola_warp.viz.policy import load_policy, shipped_policy
     from cola_warp.viz.rollout import make_config
 
     meta = json.loads((POLICY_DIR / f"{name}.json").read_text())
@@ -215,7 +215,7 @@ def test_the_shipped_stage1_policy_fits_todays_model() -> None:
     action scale, control period and observation width are the env's, and its ONNX and TorchScript files give the
     same actions."""
     from cola_warp.eval.wbc import wbc_env
-    from cola_warp.viz.policy import POLICY_DIR, load_policy, shipped_policy
+    from cola_warp.viz.policy import load_policy, shipped_policy
 
     path = shipped_policy("wbc")
     assert path == POLICY_DIR / "wbc.onnx"
