@@ -638,3 +638,40 @@ def test_export_of_a_slim_stage1_checkpoint_reads_its_recorded_layout(chain, tmp
     assert "run folder" in capsys.readouterr().err
     assert main(["export", str(slim), "--out", str(tmp_path / "out"), "--name", "a/b"]) == 2
     assert "file stem" in capsys.readouterr().err
+
+
+def test_reward_override_scales_only_its_term(chain, tmp_path, capsys):
+    """--reward NAME=WEIGHT replaces one term's weight: the same rollout under action_rate ×10 has its
+    action_rate term ×10 and every other term unchanged; the run records it, and bad terms are refused."""
+    from cola_warp.kernels.rewards import ACTION_RATE
+    from cola_warp.tasks.env import ColaEnv
+    from cola_warp.train.stages import TrainArgs, task_config
+
+    base = TrainArgs(stage="teacher", base="x", num_envs=3, device="cpu")
+    terms = []
+    for args in (base, replace(base, rewards=(("action_rate", -0.1),))):
+        env = ColaEnv(task_config(args))
+        gen = torch.Generator().manual_seed(3)
+        env.reset()
+        for _ in range(3):
+            env.step(torch.rand((3, 29), generator=gen) - 0.5)
+        terms.append(env.t_terms.clone())
+    assert terms[0][:, ACTION_RATE].abs().min() > 0
+    torch.testing.assert_close(terms[1][:, ACTION_RATE], 10 * terms[0][:, ACTION_RATE])
+    others = [k for k in range(terms[0].shape[1]) if k != ACTION_RATE]
+    torch.testing.assert_close(terms[1][:, others], terms[0][:, others], rtol=0, atol=0)
+
+    run = tmp_path / "run"
+    assert main(["wbc", *COMMON, "--max-iterations", "1", "--run-dir", str(run), "--reward", "action_rate=-0.1"]) == 0
+    assert json.loads((run / "config.json").read_text())["args"]["rewards"] == [["action_rate", -0.1]]
+    for bad, says in (("action_rate", "NAME=WEIGHT"), ("bogus=1", "unknown reward term"),
+                      ("obj_lin_vel=2", "off in stage 1"), ("action_rate=nan", "must be finite")):  # fmt: skip
+        try:
+            code = main(["wbc", *COMMON, "--run-dir", str(tmp_path / "x"), "--reward", bad])
+        except SystemExit as exit_:  # argparse's own refusal
+            code = exit_.code
+        assert code == 2
+        assert says in capsys.readouterr().err
+    assert main(["student", *COMMON, "--run-dir", str(tmp_path / "y"), "--base", str(latest(chain["teacher"])),
+                 "--reward", "action_rate=-0.1"]) == 2  # fmt: skip
+    assert "PPO stages" in capsys.readouterr().err

@@ -16,6 +16,17 @@ from cola_warp.cli import OneLineParser
 from cola_warp.train.stages import BASELINES, LR_SCHEDULES, STAGES, STUDENT_INITS, TrainArgs
 
 
+def _reward(text: str) -> tuple[str, float]:
+    """NAME=WEIGHT of one reward term."""
+    name, sep, value = text.partition("=")
+    try:
+        if not sep or not name:
+            raise ValueError
+        return name.strip(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected NAME=WEIGHT (e.g. action_rate=-0.1), got {text!r}") from None
+
+
 def _parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="python -m cola_warp.train", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -47,6 +58,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="student: start as the teacher's stage-1 actor (wbc) or from random weights")  # fmt: skip
         s.add_argument("--max-action-std", type=float, default=TrainArgs.max_action_std,
                        help="PPO: ceiling of every joint's action std")  # fmt: skip
+        s.add_argument("--reward", type=_reward, action="append", default=[], metavar="NAME=WEIGHT",
+                       help="PPO: replace one reward term's weight (repeatable; names as in RewardWeights)")  # fmt: skip
         s.add_argument("--learning-rate", type=float, default=1e-3, help="PPO's initial (or fixed) rate")
         s.add_argument(
             "--lr-schedule",
@@ -104,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
                       save_interval=args.save_interval, torch_compile=args.torch_compile, tf32=args.tf32,
                       learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
                       max_seconds=args.max_seconds, reset_action_std=args.reset_action_std,
-                      max_action_std=args.max_action_std, student_init=args.student_init)  # fmt: skip
+                      max_action_std=args.max_action_std, student_init=args.student_init,
+                      rewards=tuple(args.reward))  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)

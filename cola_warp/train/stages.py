@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass
 
-from cola_warp.tasks.config import STAGES, TaskConfig, stage_config
+from cola_warp.tasks.config import CARRY_ONLY, STAGES, WBC_ONLY, RewardWeights, TaskConfig, stage_config
 
 BASELINES = ("none", "vanilla_mlp", "explicit_goal", "transformer")
 """Teacher-stage baselines: vanilla_mlp, explicit_goal; student-stage baseline: transformer."""
@@ -66,6 +66,9 @@ class TrainArgs:
     sampled action acts the same, so no return tells the entropy bonus to stop: uncapped (and with targets then
     clamped to the joint ranges), the ankle rolls' std grew to 7, and those stage-1 policies fell with their mean
     actions (what evaluation runs) while living with their noise."""
+    rewards: tuple[tuple[str, float], ...] = ()
+    """(term, weight) pairs that replace the stage's reward weights (`RewardWeights` names), e.g.
+    (("action_rate", -0.1),); recorded in the run's config.json. A resumed run takes this run's, not the old one's."""
 
     def __post_init__(self) -> None:
         for name in ("num_envs", "max_iterations", "save_interval", "steps_per_env"):
@@ -97,9 +100,29 @@ class TrainArgs:
             raise ValueError(f"baseline {self.baseline!r} belongs to the {stage_of[self.baseline]} stage")
         if self.student_init not in STUDENT_INITS:
             raise ValueError(f"unknown student-init {self.student_init!r}; choose one of {list(STUDENT_INITS)}")
+        self._check_rewards()
         if self.stage != "wbc" and not self.base:
             prev = "a WBC" if self.stage == "teacher" else "a teacher"
             raise ValueError(f"stage {self.stage!r} needs --base: {prev} checkpoint")
+
+    def _check_rewards(self) -> None:
+        object.__setattr__(self, "rewards", tuple((str(n), float(w)) for n, w in self.rewards))  # JSON gives lists
+        if self.rewards and self.stage == "student":
+            raise ValueError("--reward is for the PPO stages (the student is distilled, it has no reward)")
+        known = RewardWeights.names()
+        off = CARRY_ONLY if self.stage == "wbc" else WBC_ONLY
+        seen = set()
+        for name, weight in self.rewards:
+            if name not in known:
+                raise ValueError(f"unknown reward term {name!r}; choose among {known}")
+            if name in off:
+                where = "stage 1 (it has no object)" if self.stage == "wbc" else "the carry env"
+                raise ValueError(f"reward term {name!r} is off in {where}: its weight would change nothing")
+            if name in seen:
+                raise ValueError(f"reward term {name!r} is given twice")
+            if weight != weight or abs(weight) == float("inf"):
+                raise ValueError(f"reward weight of {name!r} must be finite, got {weight}")
+            seen.add(name)
 
     @property
     def teacher_class(self) -> str:
@@ -113,9 +136,10 @@ class TrainArgs:
 
 
 def task_config(a: TrainArgs) -> TaskConfig:
-    """The env of a stage: robot alone for WBC, the carry env otherwise."""
+    """The env of a stage: robot alone for WBC, the carry env otherwise, with `a.rewards` in place."""
+    weights = RewardWeights(**dict(a.rewards))
     return stage_config(a.stage, a.object, a.terrain, a.mode, a.history_len, num_envs=a.num_envs, device=a.device,
-                        seed=a.seed)  # fmt: skip
+                        seed=a.seed, rewards=weights)  # fmt: skip
 
 
 def _actor(hidden: list[int], max_std: float) -> dict:
