@@ -59,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
         s.add_argument("--max-action-std", type=float, default=TrainArgs.max_action_std,
                        help="PPO: ceiling of every joint's action std")  # fmt: skip
         s.add_argument("--reward", type=_reward, action="append", default=[], metavar="NAME=WEIGHT",
-                       help="PPO: replace one reward term's weight (repeatable; names as in RewardWeights)")  # fmt: skip
+                       help="PPO: replace a reward term's weight (repeatable; RewardWeights names)")  # fmt: skip
         s.add_argument("--learning-rate", type=float, default=1e-3, help="PPO's initial (or fixed) rate")
         s.add_argument(
             "--lr-schedule",
