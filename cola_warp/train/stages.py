@@ -1,5 +1,6 @@
 """The three stages (and the baselines) as rsl-rl runner configurations over the right env."""
 
+import math
 from dataclasses import dataclass
 
 from cola_warp.tasks.config import CARRY_ONLY, STAGES, WBC_ONLY, RewardWeights, TaskConfig, stage_config
@@ -120,7 +121,7 @@ class TrainArgs:
                 raise ValueError(f"reward term {name!r} is off in {where}: its weight would change nothing")
             if name in seen:
                 raise ValueError(f"reward term {name!r} is given twice")
-            if weight != weight or abs(weight) == float("inf"):
+            if not math.isfinite(weight):
                 raise ValueError(f"reward weight of {name!r} must be finite, got {weight}")
             seen.add(name)
 
