@@ -19,7 +19,7 @@ import torch
 import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
-from cola_warp.assets.scene import FOOT_COLLIDERS, SceneConfig, build_scene
+from cola_warp.assets.scene import FOOT_COLLIDERS, SOLE_CONTACTS, SceneConfig, build_scene
 from cola_warp.cli import OneLineParser
 from cola_warp.tasks import ColaEnv, carry_config, wbc_config
 from cola_warp.tasks.config import RandomizationConfig
@@ -203,6 +203,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p.add_argument("--terrain", default="flat", help="ground of every scene (flat, tiles, pyramid, rough, waves)")
     p.add_argument("--foot-colliders", nargs="+", default=[SceneConfig().foot_collider], choices=FOOT_COLLIDERS,
                    help="foot collision geometry; several: each scene once per collider")  # fmt: skip
+    p.add_argument("--sole-contacts", nargs="+", default=[SceneConfig().sole_contact], choices=SOLE_CONTACTS,
+                   help="how sphere feet meet a tiled terrain; several: each tiled scene once per way")  # fmt: skip
     p.add_argument("--solver-iterations", type=int, nargs="+", default=[SceneConfig().solver_iterations],
                    help="cap on Newton iterations a physics step; several: each scene once per cap")  # fmt: skip
     p.add_argument("--compare-randomization", action="store_true",
@@ -285,16 +287,19 @@ def _policy(path: str | None, env: ColaEnv) -> Policy | None:
 
 
 def _bench_scenes(args) -> list[tuple[str, SceneConfig, bool]]:
-    """(row name, scene, randomized) for every object, foot collider and solver cap asked for, with the comparisons
-    asked for."""
+    """(row name, scene, randomized) for every object, foot collider, solver cap and (on a tiled terrain) sole
+    contact asked for, with the comparisons asked for."""
     out = []
+    contacts = args.sole_contacts if args.terrain not in ("flat", "slope") else args.sole_contacts[:1]
     for feet, iterations in itertools.product(args.foot_colliders, args.solver_iterations):
         tag = f"/{feet}" if len(args.foot_colliders) > 1 else ""
         tag += f"/it{iterations}" if len(args.solver_iterations) > 1 else ""
         common = dict(foot_collider=feet, solver_iterations=iterations)
         for name in args.objects:
             obj = None if name == "none" else name
-            out.append((name + tag, SceneConfig(object=obj, terrain=args.terrain, **common), True))
+            for contact in contacts:
+                scene = SceneConfig(object=obj, terrain=args.terrain, sole_contact=contact, **common)
+                out.append((name + (f"/{contact}" if len(contacts) > 1 else "") + tag, scene, True))
             if args.compare_object_collision and obj is not None:
                 scene = SceneConfig(object=obj, terrain=args.terrain, object_meets_robot=False, **common)
                 out.append((f"{name}/floor-only{tag}", scene, True))

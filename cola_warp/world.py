@@ -10,6 +10,7 @@ import torch
 import warp as wp
 
 from cola_warp.assets.scene import Scene
+from cola_warp.sole_planes import SolePlanes
 
 SERIOUS_OVERFLOW = (mjw.OverflowType.NEFC | mjw.OverflowType.NJMAX_NNZ | mjw.OverflowType.BROADPHASE
                     | mjw.OverflowType.NARROWPHASE)  # fmt: skip
@@ -100,7 +101,7 @@ def planes_under_terrain(mjm: mujoco.MjModel, grounds: np.ndarray) -> np.ndarray
     if not fields:
         return np.zeros(0, dtype=int)
     lowest = min(_hfield_lowest_point(mjm, int(g)) for g in fields)
-    planes = [g for g in grounds if mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE]
+    planes = [g for g in grounds if mjm.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE and mjm.geom_bodyid[g] == 0]
     return np.array([g for g in planes if mjm.geom_pos[g, 2] < lowest and _level(mjm.geom_quat[g])], dtype=int)
 
 
@@ -124,12 +125,13 @@ def buffer_sizes(mjm: mujoco.MjModel) -> tuple[int, int]:
     cones: 2 (condim - 1) rows each; elliptic: condim) on top of `constraint_rows_without_contacts`. MJWarp runs
     its solver kernels over njmax rows of every world, so rows no world can fill cost time at every iteration."""
     collides = (mjm.geom_contype != 0) | (mjm.geom_conaffinity != 0)
-    static = mjm.body_weldid[mjm.geom_bodyid] == 0
+    body = mjm.geom_bodyid
+    static = (mjm.body_weldid[body] == 0) | (mjm.body_mocapid[body] >= 0)  # mocap: the soles' planes
     grounds, solids = np.flatnonzero(collides & static), np.flatnonzero(collides & ~static)
     grounds = np.setdiff1d(grounds, planes_under_terrain(mjm, grounds))
     root_of = mjm.body_rootid[mjm.geom_bodyid]
     robot_root = int(mjm.body_rootid[1]) if mjm.nbody > 1 else 0
-    object_geoms = int((collides & (root_of != 0) & (root_of != robot_root)).sum())
+    object_geoms = int((collides & ~static & (root_of != robot_root)).sum())
     nconmax = sum(_ground_contacts(mjm, int(g), grounds) for g in solids) + 4 * object_geoms
     condim = int(mjm.geom_condim.max()) if mjm.ngeom else 1
     per_contact = condim if mjm.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else max(2 * (condim - 1), 1)
@@ -223,6 +225,8 @@ class World:
             self.data = mjw.put_data(self.mjm, mjd, nworld=n, nconmax=self.nconmax, njmax=self.njmax)
             self.reset_mask = wp.zeros(n, dtype=wp.int32)
             self.bad = wp.zeros(n, dtype=wp.int32)
+        self.sole_planes = SolePlanes(scene, self.model, self.data, n, self.device) if len(scene.sole_planes) else None
+        """The sole spheres' terrain planes (tiled terrain, sphere feet, sole_contact "planes"), else None."""
         self.pre_physics: list[Callable[[], None]] = []
         self.post_physics: list[Callable[[], None]] = []
         self.randomize: list[RandomizeHook] = []
@@ -242,7 +246,9 @@ class World:
         """`decimation` physics steps, each between the registered pre- and post-physics launches (e.g. the support
         wrench before, the force it put on the object after), then the body, geom and site poses of the new qpos:
         a MuJoCo step leaves them at the qpos it started from, one physics step behind."""
-        for _ in range(self.decimation):
+        for i in range(self.decimation):
+            if self.sole_planes is not None:  # geom poses: of this qpos on the first step, one step behind after
+                self.sole_planes.place(0.0 if i == 0 else self.sole_planes.timestep)
             for launch in self.pre_physics:
                 launch()
             mjw.step(self.model, self.data)
@@ -264,6 +270,8 @@ class World:
                   outputs=[d.qpos, d.qvel, d.ctrl, d.cvel, d.cdof_dot], device=self.device)  # fmt: skip
         for hook in self.randomize:
             hook(self.reset_mask)
+        if self.sole_planes is not None:
+            self.sole_planes.mark_reset(self.reset_mask)
         if refresh:
             self.refresh_kinematics()
 
@@ -272,6 +280,8 @@ class World:
         mjw.kinematics(self.model, self.data)
         mjw.com_pos(self.model, self.data)
         mjw.com_vel(self.model, self.data)
+        if self.sole_planes is not None:
+            self.sole_planes.clear_reset()
 
     # -- public API ----------------------------------------------------------------------------------------
     def capture(self, fn: Callable[[], None]):

@@ -285,9 +285,9 @@ def test_sole_colliders_bound_the_foot_capsules():
     """The "box" foot is the box around the reference's seven capsules (they lie inside it), "spheres" are four
     spheres of their radius inside that box's bottom corners, "capsules" keeps them: the same lowest point, the
     same masses. The feet meet the heightfield; no other robot geom does. Sphere feet show that box, colliding with
-    nothing."""
-    scenes = {c: build_scene(SceneConfig(object=None, terrain="tiles", terrain_levels=2, foot_collider=c))
-              for c in ("spheres", "box", "capsules")}  # fmt: skip
+    nothing. (Sphere feet on their own planes: `test_sole_planes.py`.)"""
+    tiles = dict(object=None, terrain="tiles", terrain_levels=2, sole_contact="heightfield")
+    scenes = {c: build_scene(SceneConfig(foot_collider=c, **tiles)) for c in ("spheres", "box", "capsules")}
     for collider, count in (("spheres", 8), ("box", 2), ("capsules", 14)):
         m = scenes[collider].model
         np.testing.assert_array_equal(m.body_mass, scenes["capsules"].model.body_mass)

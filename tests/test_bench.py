@@ -42,6 +42,16 @@ def test_bench_compares_randomization_terrain_and_feet():
     assert all(r["env_steps_per_s"] > 0 for r in rows)
 
 
+def test_bench_times_both_sole_contacts_on_the_tiles():
+    rows = bench.main(["--num-worlds", "2", "--objects", "none", "--steps", "2", "--terrain", "tiles",
+                       "--sole-contacts", "planes", "heightfield", "--physics-only"])  # fmt: skip
+    assert [r["scene"] for r in rows] == ["none/planes", "none/heightfield"]
+    assert all(r["physics_steps_per_s"] > 0 for r in rows)
+    flat = bench.main(["--num-worlds", "2", "--objects", "none", "--steps", "2", "--sole-contacts", "planes",
+                       "heightfield", "--physics-only"])  # fmt: skip
+    assert [r["scene"] for r in flat] == ["none"]  # no terrain for the soles to meet
+
+
 def test_bench_drives_the_env_with_a_policy(tmp_path):
     """A stage-1 checkpoint's actions drive the timed steps, and they reach the robot: its joints move other than
     under zero actions."""

@@ -204,13 +204,16 @@ def test_buffer_sizes_hold_a_fallen_robot(obj):
 
 def test_only_the_floor_under_the_tiles_is_left_out_of_the_buffers():
     """The floor under the heightfield (below its lowest sample) is left out; a floor level with the ground, or one
-    under a ramp, is counted; the G1 alone on the tiles keeps four contacts per sole sphere on the heightfield."""
+    under a ramp, is counted; the G1 alone on the tiles keeps four contacts per sole sphere on the heightfield and
+    one on its plane (`sole_planes`)."""
     for terrain, left_out in (("flat", []), ("slope", []), ("tiles", ["floor"]), ("rough", ["floor"])):
         m = build_scene(SceneConfig(object=None, terrain=terrain)).model
         grounds = np.flatnonzero(m.body_weldid[m.geom_bodyid] == 0)
         assert [m.geom(int(g)).name for g in planes_under_terrain(m, grounds)] == left_out
-    m = build_scene(SceneConfig(object=None, terrain="tiles")).model
-    soles = sum(1 for g in range(m.ngeom) if "sole" in m.geom(g).name and m.geom_contype[g])
-    nconmax, njmax = buffer_sizes(m)
-    assert nconmax == HFIELD_CONTACTS * soles
-    assert njmax == 4 * nconmax + constraint_rows_without_contacts(m)
+    for contact, per_sphere in (("heightfield", HFIELD_CONTACTS), ("planes", 1)):
+        m = build_scene(SceneConfig(object=None, terrain="tiles", sole_contact=contact)).model
+        spheres = sum(1 for g in range(m.ngeom) if m.geom(g).name.endswith("_collision") and "sole" in m.geom(g).name)
+        assert spheres == 8
+        nconmax, njmax = buffer_sizes(m)
+        assert nconmax == per_sphere * spheres
+        assert njmax == 4 * nconmax + constraint_rows_without_contacts(m)

@@ -42,6 +42,9 @@ TERRAINS = ("flat", "slope", "tiles", *TILE_TYPES[1:])
 """flat; slope (one ramp ahead, for the carry eval); tiles (every tile type, a column each, levels as rows); or the
 tiles of one type."""
 
+SOLE_CONTACTS = ("planes", "heightfield")
+"""How sole spheres meet a tiled terrain: planes the world moves under them (`cola_warp.sole_planes`) or MJWarp's
+heightfield collider."""
 FOOT_COLLIDERS = ("spheres", "box", "capsules")
 """Foot collision geometry: four spheres at the corners of the reference's seven sole capsules, the box bounding
 those capsules, or the capsules themselves."""
@@ -50,6 +53,8 @@ those capsules, or the capsules themselves."""
 # the heightfield (type 8); the object (type 4, affinity 1 | 8) meets every ground and the robot geoms whose affinity
 # also has bit 4 (all but forearms and hands); the support body meets nothing.
 ROBOT_CONTYPE, FLOOR_CONTYPE, OBJECT_CONTYPE, TERRAIN_CONTYPE = 2, 1, 4, 8
+SOLE_PLANE_CONTYPE = 16
+"""Contype of the first sole sphere's plane; sphere k's is this << k, in its affinity and no other geom's."""
 
 
 @dataclass(frozen=True)
@@ -77,6 +82,11 @@ class SceneConfig:
     """One of FOOT_COLLIDERS. On a heightfield MJWarp tests each foot geom against every prism under it: a sphere
     (a point with a margin) is the cheapest test, a box (penetration by EPA) the dearest; "capsules" are fourteen
     pairs."""
+    sole_contact: str = "planes"
+    """One of SOLE_CONTACTS: how sphere feet meet a tiled terrain. "planes": each sole sphere meets a plane of its
+    own that the world puts tangent to the terrain under it before every physics step (one analytic contact at the
+    surface point nearest the centre); "heightfield": MJWarp's heightfield collider (a GJK test per prism under the
+    sphere, up to four contacts). The scene's MJCF (`Scene.xml`) always has the heightfield."""
     timestep: float = 0.005
     """Physics timestep, s."""
     support_mass: float = 3.0
@@ -108,6 +118,8 @@ class SceneConfig:
             raise ValueError(f"unknown terrain {self.terrain!r}; choose one of {list(TERRAINS)}")
         if self.foot_collider not in FOOT_COLLIDERS:
             raise ValueError(f"unknown foot_collider {self.foot_collider!r}; choose one of {list(FOOT_COLLIDERS)}")
+        if self.sole_contact not in SOLE_CONTACTS:
+            raise ValueError(f"unknown sole_contact {self.sole_contact!r}; choose one of {list(SOLE_CONTACTS)}")
         if self.object is not None:
             resolve_objects(self.object)
         if self.terrain_levels < 1 or self.tile_size <= 2 * 1.0 or self.terrain_resolution <= 0:
@@ -142,6 +154,9 @@ class Scene:
     """(n_objects, 7): mass, centre of mass xyz, diagonal inertia xyz, at default size."""
     grid: TerrainGrid | None = None
     """The tiled terrain's heights and layout (None on flat ground and the slope)."""
+    sole_planes: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int))
+    """(K, 2) geom ids: each sole sphere and the plane it meets the terrain through (empty unless tiled terrain,
+    sphere feet and sole_contact "planes")."""
 
     def body(self, name: str) -> int:
         """Body id by name."""
@@ -228,6 +243,32 @@ def _set_feet(spec: mujoco.MjSpec, robot: mujoco.MjModel, collider: str) -> None
                           contype=0, conaffinity=0, density=0.0, group=first.group, rgba=first.rgba)  # fmt: skip
         for g in capsules:
             spec.delete(g)
+
+
+def _add_sole_planes(spec: mujoco.MjSpec) -> None:
+    """Takes the sole spheres off the heightfield and gives each a plane of its own (contact parameters of the
+    heightfield, invisible) on a mocap body that `cola_warp.sole_planes` poses. The bodies come after every other,
+    so every other body and geom keeps the id it has in the scene's MJCF."""
+    terrain = spec.geom("terrain")
+    spheres = [g for name in FOOT_BODIES for g in spec.body(name).geoms if g.type == mujoco.mjtGeom.mjGEOM_SPHERE]
+    for k, sphere in enumerate(spheres):
+        bit = SOLE_PLANE_CONTYPE << k
+        sphere.conaffinity = (sphere.conaffinity & ~TERRAIN_CONTYPE) | bit
+        body = spec.worldbody.add_body(name=f"{sphere.name}_ground", mocap=True)
+        body.add_geom(name=f"{sphere.name}_ground", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.05, 0.05, 0.01],
+                      contype=bit, conaffinity=0, condim=terrain.condim, friction=terrain.friction,
+                      solref=terrain.solref, solimp=terrain.solimp, solmix=terrain.solmix, priority=terrain.priority,
+                      margin=terrain.margin, gap=terrain.gap, group=5, rgba=[0, 0, 0, 0])  # fmt: skip
+
+
+def _sole_plane_pairs(model: mujoco.MjModel) -> np.ndarray:
+    """(K, 2) geom ids of each sole sphere and its plane (see `_add_sole_planes`)."""
+    pairs = []
+    for g in range(model.ngeom):
+        name = model.geom(g).name
+        if name.endswith("_ground") and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+            pairs.append((mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name[: -len("_ground")]), g))
+    return np.array(pairs, dtype=int).reshape(-1, 2)
 
 
 def _carry_qpos(model: mujoco.MjModel) -> np.ndarray:
@@ -370,10 +411,13 @@ def build_scene(cfg: SceneConfig | None = None) -> Scene:
     if objects:
         _set_weld_relpose(spec, model, data, cfg.grasp_torquescale)
     spec.add_key(name=KEYFRAME, qpos=data.qpos.copy(), ctrl=data.qpos[7:36].copy())
+    xml = spec.to_xml()
+    if grid is not None and cfg.foot_collider == "spheres" and cfg.sole_contact == "planes":
+        _add_sole_planes(spec)
     model = _compile(spec)
     boxes = np.stack([o.boxes(grip) for o in objects]) if objects else np.zeros((0, MAX_BOXES, 7))
     props = [np.r_[o.mass, np.concatenate(o.mass_properties(grip))] for o in objects]
     return Scene(
-        model=model, xml=spec.to_xml(), config=cfg, objects=objects, grip=grip, robot_end=end,
-        boxes=boxes, mass_props=np.array(props).reshape(-1, 7), grid=grid,
+        model=model, xml=xml, config=cfg, objects=objects, grip=grip, robot_end=end,
+        boxes=boxes, mass_props=np.array(props).reshape(-1, 7), grid=grid, sole_planes=_sole_plane_pairs(model),
     )  # fmt: skip

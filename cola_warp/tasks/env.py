@@ -234,8 +234,9 @@ class ColaEnv:
         pelvis = _body(m, "pelvis")
         self.robot_bodies = np.flatnonzero(m.body_rootid == pelvis).astype(np.int32)
         robot_geoms = np.flatnonzero((m.body_rootid[m.geom_bodyid] == pelvis) & (m.geom_contype != 0))
-        ground = [g for g in (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("floor", "slope")) if g >= 0]
-        self.friction_geoms = np.r_[robot_geoms, ground].astype(np.int32)
+        names = ("floor", "slope", "terrain")
+        ground = [g for g in (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names) if g >= 0]
+        self.friction_geoms = np.r_[robot_geoms, ground, self.scene.sole_planes[:, 1]].astype(np.int32)
         self.torso_body = _body(m, "torso_link")
         self.nominal_kp = m.actuator_gainprm[:, 0].copy()
         self.nominal_kd = -m.actuator_biasprm[:, 2].copy()

@@ -65,7 +65,7 @@ def scene_groups(model: mujoco.MjModel, obj_body: int, support_body: int) -> lis
 def terrain_geoms(model: mujoco.MjModel, floor_half: tuple[float, float] = (8.0, 2.0)) -> list[StaticGeom]:
     """The floor (a plane, drawn as a thin box of `floor_half` extent) and any world-body boxes (the slope)."""
     out = []
-    for g in np.flatnonzero(model.geom_bodyid == 0):
+    for g in np.flatnonzero((model.geom_bodyid == 0) & (model.geom_rgba[:, 3] > 0)):  # not the soles' planes
         name = model.geom(g).name or f"geom{g}"
         quat = wxyz_to_xyzw(model.geom_quat[g])
         if model.geom_type[g] == int(mujoco.mjtGeom.mjGEOM_PLANE):
