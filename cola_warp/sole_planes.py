@@ -11,6 +11,7 @@ step integrated the positions with.
 """
 
 import mujoco
+import mujoco_warp as mjw
 import numpy as np
 import warp as wp
 
@@ -174,9 +175,10 @@ def _mark(mask: wp.array[wp.int32], fresh: wp.array[wp.int32]):
 class SolePlanes:
     """The planes of a scene's sole spheres (`Scene.sole_planes`) and the launches that place them."""
 
-    def __init__(self, scene: Scene, model, data, num_worlds: int, device: str):
+    def __init__(self, scene: Scene, model: mjw.Model, data: mjw.Data, num_worlds: int, device: str):
         grid, m = scene.grid, scene.model
-        assert grid is not None and len(scene.sole_planes), "sole planes need a tiled terrain and sphere feet"
+        if grid is None or not len(scene.sole_planes):
+            raise ValueError("sole planes need a scene with a tiled terrain, sphere feet and sole_contact 'planes'")
         self.model, self.data, self.num_worlds, self.device = model, data, num_worlds, device
         pairs = scene.sole_planes
         self.count = len(pairs)
@@ -192,8 +194,7 @@ class SolePlanes:
 
     def place(self, lead: float) -> None:
         """Every world's planes under its spheres, `lead` seconds ahead of the geom poses MJWarp last computed."""
-        d = self.data
-        m = self.model
+        m, d = self.model, self.data
         wp.launch(place_planes, (self.num_worlds, self.count), inputs=[self.heights, self.origin, self.res,
                   self.spheres, self.mocaps, self.bodies, m.body_rootid, m.body_parentid, m.body_dofadr, m.body_dofnum,
                   d.geom_xpos, d.cdof, d.subtree_com, d.qpos, d.qvel, self.fresh, lead],

@@ -13,7 +13,7 @@ import torch
 import warp as wp
 
 from cola_warp.assets.scene import SceneConfig, build_scene
-from cola_warp.sole_planes import nearest_surface
+from cola_warp.sole_planes import SolePlanes, nearest_surface
 from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.geometry import terrain_geoms
@@ -221,6 +221,9 @@ def test_the_planes_are_neither_drawn_nor_in_the_mjcf():
     assert native.geom_conaffinity[sphere] & native.geom_contype[native.geom("terrain").id]
     assert not m.geom_conaffinity[sphere] & m.geom_contype[m.geom("terrain").id]
     box = build_scene(SceneConfig(object=None, terrain="tiles", foot_collider="box"))
-    assert len(box.sole_planes) == 0 and World(box, WorldConfig(num_worlds=1)).sole_planes is None
+    world = World(box, WorldConfig(num_worlds=1))
+    assert len(box.sole_planes) == 0 and world.sole_planes is None
+    with pytest.raises(ValueError, match="sole planes need a scene with a tiled terrain, sphere feet"):
+        SolePlanes(box, world.model, world.data, 1, DEV)
     with pytest.raises(ValueError, match="unknown sole_contact"):
         SceneConfig(sole_contact="mesh")
