@@ -2,12 +2,11 @@
 
 MJWarp collides a sphere with a heightfield by a GJK test per heightfield prism under it and keeps up to four
 contacts; for a sphere on a triangulated surface the one contact that matters is the surface point nearest its
-centre. Each sole sphere therefore meets only a plane of its own (on a mocap body, which this kernel poses before every
-physics step): the tangent plane at the terrain point nearest the sphere's
-centre, which MJWarp's analytic plane-sphere test then collides exactly like the surface (one contact, the same
-distance). MJWarp's step computes geom poses from the qpos it starts from and leaves them there, so before the
-second and later physics steps of an env step the kernel moves each centre on by one timestep of the velocity the
-step integrated the positions with.
+centre. Each sole sphere therefore meets only a plane of its own (on a mocap body, which this kernel poses before
+every physics step): the tangent plane at the terrain point nearest the sphere's centre, which MJWarp's analytic
+plane-sphere test then collides exactly like the surface (one contact, the same distance). MJWarp's step computes
+geom poses from the qpos it starts from and leaves them there, so before the second and later physics steps of an
+env step the kernel moves each centre on by one timestep of the velocity the step integrated the positions with.
 """
 
 import mujoco
@@ -16,6 +15,7 @@ import numpy as np
 import warp as wp
 
 from cola_warp.assets.scene import Scene
+from cola_warp.kernels.common import Ground, ground_plane
 
 NEIGHBOURHOOD = 1
 """Cells searched on each side of the cell under a sphere's centre (0.1 m cells against 1 cm spheres)."""
@@ -50,46 +50,36 @@ def _closest_on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3) -> wp.v
 
 
 @wp.func
-def _sample(heights: wp.array2d[float], origin: wp.vec2, res: float, r: int, c: int) -> wp.vec3:
-    return wp.vec3(origin[0] + float(c) * res, origin[1] + float(r) * res, heights[r, c])
+def _sample(g: Ground, r: int, c: int) -> wp.vec3:
+    return wp.vec3(g.origin[0] + float(c) * g.resolution, g.origin[1] + float(r) * g.resolution, g.heights[r, c])
 
 
 @wp.func
-def _face_under(heights: wp.array2d[float], origin: wp.vec2, res: float, x: float, y: float) -> wp.spatial_vector:
-    """(point on the surface under (x, y), upward unit normal of the triangle there), MuJoCo's split of each cell
-    along the diagonal from sample (r, c) to (r + 1, c + 1)."""
-    u, v = (x - origin[0]) / res, (y - origin[1]) / res
-    c0 = wp.clamp(int(wp.floor(u)), 0, heights.shape[1] - 2)
-    r0 = wp.clamp(int(wp.floor(v)), 0, heights.shape[0] - 2)
-    fu, fv = wp.clamp(u - float(c0), 0.0, 1.0), wp.clamp(v - float(r0), 0.0, 1.0)
-    h00, h10, h01, h11 = heights[r0, c0], heights[r0, c0 + 1], heights[r0 + 1, c0], heights[r0 + 1, c0 + 1]
-    du, dv = h11 - h01, h01 - h00
-    if fu >= fv:
-        du, dv = h10 - h00, h11 - h10
-    h = h00 + fu * du + fv * dv
-    return wp.spatial_vector(wp.vec3(x, y, h), wp.normalize(wp.vec3(-du / res, -dv / res, 1.0)))
+def _face_under(g: Ground, x: float, y: float) -> wp.spatial_vector:
+    """(point on the surface under (x, y), upward unit normal of the triangle there)."""
+    plane = ground_plane(g, x, y)
+    return wp.spatial_vector(wp.vec3(x, y, plane[0]), wp.normalize(wp.vec3(-plane[1], -plane[2], 1.0)))
 
 
 @wp.func
-def nearest_surface(heights: wp.array2d[float], origin: wp.vec2, res: float, p: wp.vec3) -> wp.spatial_vector:
-    """(point q of the terrain surface nearest p, the unit normal of the plane through q that the surface meets p
-    with): (p - q) / |p - q| for a p above the surface; for a p on or under it, the triangle under p and its face
-    normal (a centre sunk that deep has its plane from the face it went through)."""
-    face = _face_under(heights, origin, res, p[0], p[1])
+def nearest_surface(g: Ground, p: wp.vec3) -> wp.spatial_vector:
+    """(point q of the tiled terrain's surface nearest p, the unit normal of the plane through q that the surface
+    meets p with): (p - q) / |p - q| for a p above the surface; for a p on or under it, the triangle under p and its
+    face normal (a centre sunk that deep has its plane from the face it went through)."""
+    face = _face_under(g, p[0], p[1])
     on = wp.spatial_top(face)
     if p[2] <= on[2]:
         return face
-    u, v = (p[0] - origin[0]) / res, (p[1] - origin[1]) / res
-    c0, r0 = int(wp.floor(u)), int(wp.floor(v))
+    c0 = int(wp.floor((p[0] - g.origin[0]) / g.resolution))
+    r0 = int(wp.floor((p[1] - g.origin[1]) / g.resolution))
     best, best_d2 = on, wp.length_sq(p - on)
-    for r in range(wp.max(r0 - NEIGHBOURHOOD, 0), wp.min(r0 + NEIGHBOURHOOD + 1, heights.shape[0] - 1)):
-        for c in range(wp.max(c0 - NEIGHBOURHOOD, 0), wp.min(c0 + NEIGHBOURHOOD + 1, heights.shape[1] - 1)):
-            s00 = _sample(heights, origin, res, r, c)
-            s11 = _sample(heights, origin, res, r + 1, c + 1)
-            q = _closest_on_triangle(p, s00, _sample(heights, origin, res, r, c + 1), s11)
+    for r in range(wp.max(r0 - NEIGHBOURHOOD, 0), wp.min(r0 + NEIGHBOURHOOD + 1, g.heights.shape[0] - 1)):
+        for c in range(wp.max(c0 - NEIGHBOURHOOD, 0), wp.min(c0 + NEIGHBOURHOOD + 1, g.heights.shape[1] - 1)):
+            s00, s11 = _sample(g, r, c), _sample(g, r + 1, c + 1)
+            q = _closest_on_triangle(p, s00, _sample(g, r, c + 1), s11)  # the cell's two triangles, MuJoCo's split
             if wp.length_sq(p - q) < best_d2:
                 best, best_d2 = q, wp.length_sq(p - q)
-            q = _closest_on_triangle(p, s00, s11, _sample(heights, origin, res, r + 1, c))
+            q = _closest_on_triangle(p, s00, s11, _sample(g, r + 1, c))
             if wp.length_sq(p - q) < best_d2:
                 best, best_d2 = q, wp.length_sq(p - q)
     if best_d2 < 1.0e-18:
@@ -123,9 +113,7 @@ def _point_velocity(cdof: wp.array2d[wp.spatial_vector], qvel: wp.array2d[float]
 
 @wp.kernel
 def place_planes(
-    heights: wp.array2d[float],
-    origin: wp.vec2,
-    res: float,
+    ground: Ground,
     spheres: wp.array[int],
     mocaps: wp.array[int],
     sphere_bodies: wp.array[int],
@@ -148,14 +136,14 @@ def place_planes(
     planes lie on the face under its root (the spawn platform) until the step computes the new poses."""
     w, k = wp.tid()
     if fresh[w] != 0:
-        face = _face_under(heights, origin, res, qpos[w, 0], qpos[w, 1])
+        face = _face_under(ground, qpos[w, 0], qpos[w, 1])
     else:
         p = geom_xpos[w, spheres[k]]
         b = sphere_bodies[k]
         if lead > 0.0:
             com = subtree_com[w, body_rootid[b]]
             p = p + lead * _point_velocity(cdof, qvel, body_parentid, body_dofadr, body_dofnum, com, w, b, p)
-        face = nearest_surface(heights, origin, res, p)
+        face = nearest_surface(ground, p)
     mocap_pos[w, mocaps[k]] = wp.spatial_top(face)
     mocap_quat[w, mocaps[k]] = _z_to(wp.spatial_bottom(face))
 
@@ -182,8 +170,10 @@ class SolePlanes:
         self.model, self.data, self.num_worlds, self.device = model, data, num_worlds, device
         pairs = scene.sole_planes
         self.count = len(pairs)
-        self.heights = wp.array(grid.heights.astype(np.float32), dtype=float, device=device)
-        self.origin, self.res = wp.vec2(*grid.origin), float(grid.resolution)
+        self.ground = Ground()
+        self.ground.tiled, self.ground.slope_start, self.ground.slope_tan = 1, 0.0, 0.0
+        self.ground.heights = wp.array(grid.heights.astype(np.float32), dtype=float, device=device)
+        self.ground.origin, self.ground.resolution = wp.vec2(*grid.origin), float(grid.resolution)
         self.spheres = wp.array(pairs[:, 0].astype(np.int32), dtype=int, device=device)
         self.mocaps = wp.array(m.body_mocapid[m.geom_bodyid[pairs[:, 1]]].astype(np.int32), dtype=int, device=device)
         self.bodies = wp.array(m.geom_bodyid[pairs[:, 0]].astype(np.int32), dtype=int, device=device)
@@ -195,10 +185,10 @@ class SolePlanes:
     def place(self, lead: float) -> None:
         """Every world's planes under its spheres, `lead` seconds ahead of the geom poses MJWarp last computed."""
         m, d = self.model, self.data
-        wp.launch(place_planes, (self.num_worlds, self.count), inputs=[self.heights, self.origin, self.res,
-                  self.spheres, self.mocaps, self.bodies, m.body_rootid, m.body_parentid, m.body_dofadr, m.body_dofnum,
-                  d.geom_xpos, d.cdof, d.subtree_com, d.qpos, d.qvel, self.fresh, lead],
-                  outputs=[d.mocap_pos, d.mocap_quat], device=self.device)  # fmt: skip
+        wp.launch(place_planes, (self.num_worlds, self.count), inputs=[self.ground, self.spheres, self.mocaps,
+                  self.bodies, m.body_rootid, m.body_parentid, m.body_dofadr, m.body_dofnum, d.geom_xpos, d.cdof,
+                  d.subtree_com, d.qpos, d.qvel, self.fresh, lead], outputs=[d.mocap_pos, d.mocap_quat],
+                  device=self.device)  # fmt: skip
         self.clear_reset()
 
     def clear_reset(self) -> None:

@@ -129,7 +129,7 @@ def buffer_sizes(mjm: mujoco.MjModel) -> tuple[int, int]:
     static = (mjm.body_weldid[body] == 0) | (mjm.body_mocapid[body] >= 0)  # mocap: the soles' planes
     grounds, solids = np.flatnonzero(collides & static), np.flatnonzero(collides & ~static)
     grounds = np.setdiff1d(grounds, planes_under_terrain(mjm, grounds))
-    root_of = mjm.body_rootid[mjm.geom_bodyid]
+    root_of = mjm.body_rootid[body]
     robot_root = int(mjm.body_rootid[1]) if mjm.nbody > 1 else 0
     object_geoms = int((collides & ~static & (root_of != robot_root)).sum())
     nconmax = sum(_ground_contacts(mjm, int(g), grounds) for g in solids) + 4 * object_geoms

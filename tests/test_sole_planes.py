@@ -13,6 +13,7 @@ import torch
 import warp as wp
 
 from cola_warp.assets.scene import SceneConfig, build_scene
+from cola_warp.kernels import common as K_common
 from cola_warp.sole_planes import SolePlanes, nearest_surface
 from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
@@ -59,16 +60,19 @@ def test_nearest_surface_matches_a_numpy_reference():
     p = np.c_[xy, below + rng.uniform(-0.01, 0.04, 200)]
 
     @wp.kernel
-    def run(h: wp.array2d[float], o: wp.vec2, res: float, p: wp.array[wp.vec3], q: wp.array[wp.vec3],
-            n: wp.array[wp.vec3]):  # fmt: skip
+    def run(g: K_common.Ground, p: wp.array[wp.vec3], q: wp.array[wp.vec3], n: wp.array[wp.vec3]):
         i = wp.tid()
-        s = nearest_surface(h, o, res, p[i])
+        s = nearest_surface(g, p[i])
         q[i] = wp.spatial_top(s)
         n[i] = wp.spatial_bottom(s)
 
     q, n = (wp.zeros(200, dtype=wp.vec3, device=DEV) for _ in range(2))
-    wp.launch(run, 200, inputs=[wp.array(heights.astype(np.float32), dtype=float, device=DEV), wp.vec2(*origin), res,
-              wp.array(p.astype(np.float32), dtype=wp.vec3, device=DEV)], outputs=[q, n], device=DEV)  # fmt: skip
+    ground = K_common.Ground()
+    ground.tiled, ground.slope_start, ground.slope_tan = 1, 0.0, 0.0
+    ground.heights = wp.array(heights.astype(np.float32), dtype=float, device=DEV)
+    ground.origin, ground.resolution = wp.vec2(*origin), res
+    wp.launch(run, 200, inputs=[ground, wp.array(p.astype(np.float32), dtype=wp.vec3, device=DEV)], outputs=[q, n],
+              device=DEV)  # fmt: skip
     q, n = q.numpy(), n.numpy()
     sample = lambda r, c: np.array([origin[0] + c * res, origin[1] + r * res, heights[r, c]])  # noqa: E731
     for i in range(200):
