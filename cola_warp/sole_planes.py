@@ -126,17 +126,19 @@ def place_planes(
     subtree_com: wp.array2d[wp.vec3],
     qpos: wp.array2d[float],
     qvel: wp.array2d[float],
-    fresh: wp.array[wp.int32],
+    fresh: wp.array2d[wp.int32],
     lead: float,
     mocap_pos: wp.array2d[wp.vec3],
     mocap_quat: wp.array2d[wp.quat],
 ):
     """Plane k of world w onto the terrain point nearest sole sphere k's centre, moved on by `lead` seconds of its
     velocity. A world reset since its last physics step (`fresh`) has the geom poses of before the reset: its
-    planes lie on the face under its root (the spawn platform) until the step computes the new poses."""
+    planes lie on the face under its root (the spawn platform) until the step computes the new poses. Each plane
+    has its own flag, so its thread clears it without racing the world's other planes."""
     w, k = wp.tid()
-    if fresh[w] != 0:
+    if fresh[w, k] != 0:
         face = _face_under(ground, qpos[w, 0], qpos[w, 1])
+        fresh[w, k] = 0
     else:
         p = geom_xpos[w, spheres[k]]
         b = sphere_bodies[k]
@@ -149,15 +151,16 @@ def place_planes(
 
 
 @wp.kernel
-def _clear(fresh: wp.array[wp.int32]):
-    fresh[wp.tid()] = 0
+def _clear(fresh: wp.array2d[wp.int32]):
+    w, k = wp.tid()
+    fresh[w, k] = 0
 
 
 @wp.kernel
-def _mark(mask: wp.array[wp.int32], fresh: wp.array[wp.int32]):
-    w = wp.tid()
+def _mark(mask: wp.array[wp.int32], fresh: wp.array2d[wp.int32]):
+    w, k = wp.tid()
     if mask[w] != 0:
-        fresh[w] = 1
+        fresh[w, k] = 1
 
 
 class SolePlanes:
@@ -177,7 +180,7 @@ class SolePlanes:
         self.spheres = wp.array(pairs[:, 0].astype(np.int32), dtype=int, device=device)
         self.mocaps = wp.array(m.body_mocapid[m.geom_bodyid[pairs[:, 1]]].astype(np.int32), dtype=int, device=device)
         self.bodies = wp.array(m.geom_bodyid[pairs[:, 0]].astype(np.int32), dtype=int, device=device)
-        self.fresh = wp.ones(num_worlds, dtype=wp.int32, device=device)
+        self.fresh = wp.ones((num_worlds, self.count), dtype=wp.int32, device=device)
         self.timestep = float(m.opt.timestep)
         if m.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE or m.jnt_qposadr[0] != 0:
             raise ValueError("sole planes read the robot's root from qpos[0:2]: its free joint must come first")
@@ -189,12 +192,11 @@ class SolePlanes:
                   self.bodies, m.body_rootid, m.body_parentid, m.body_dofadr, m.body_dofnum, d.geom_xpos, d.cdof,
                   d.subtree_com, d.qpos, d.qvel, self.fresh, lead], outputs=[d.mocap_pos, d.mocap_quat],
                   device=self.device)  # fmt: skip
-        self.clear_reset()
 
     def clear_reset(self) -> None:
         """Every world's geom poses are of its qpos again."""
-        wp.launch(_clear, self.num_worlds, inputs=[self.fresh], device=self.device)
+        wp.launch(_clear, (self.num_worlds, self.count), inputs=[self.fresh], device=self.device)
 
     def mark_reset(self, mask: wp.array) -> None:
         """The masked worlds were reset: their geom poses are stale until their next physics step."""
-        wp.launch(_mark, self.num_worlds, inputs=[mask, self.fresh], device=self.device)
+        wp.launch(_mark, (self.num_worlds, self.count), inputs=[mask, self.fresh], device=self.device)
