@@ -214,9 +214,12 @@ class ColaEnv:
         g.slope_start = sc.slope_start
         g.slope_tan = float(np.tan(np.deg2rad(sc.slope_deg))) if sc.terrain == "slope" else 0.0
         g.tiled = int(grid is not None)
-        heights = grid.heights if grid is not None else np.zeros((2, 2))
-        self.t_ground_heights = torch.as_tensor(heights, dtype=torch.float32, device=self.torch_device)
-        g.heights = wp.from_torch(self.t_ground_heights)
+        planes = self.world.sole_planes
+        if planes is not None:  # the soles' planes already hold the heights on the device
+            g.heights = planes.ground.heights
+        else:
+            heights = grid.heights if grid is not None else np.zeros((2, 2))
+            g.heights = wp.array(heights.astype(np.float32), dtype=float, device=self.world.device)
         g.origin = wp.vec2(*(grid.origin if grid is not None else (0.0, 0.0)))
         g.resolution = float(grid.resolution if grid is not None else 1.0)
         return g
