@@ -50,6 +50,27 @@ def test_carry_eval_reads_how_long_each_world_lived():
     assert result["dropped"] == pytest.approx(reason[:, 1].mean())
 
 
+def test_human_lag_is_the_humans_shortfall_from_the_velocity_it_means():
+    """Human lag is the mean over alive steps of |applied velocity - the human's velocity| (horizontal), here from
+    the support body's free joint in MJWarp's qvel and the sampled applied velocity, stepping the same env by hand;
+    behind a limp robot the human falls short of what it means to walk."""
+    case = carry.Scenario("box", "follower", "flat", "nominal")
+    first = carry.carry_env(case, "student", 4, "cpu", 3, 10)
+    result = carry.rollout_metrics(first, zero_policy(first), 2.0)
+    env = carry.carry_env(case, "student", 4, "cpu", 3, 10)
+    env.reset()
+    lags, alive, a = [], np.ones(4, dtype=bool), env.support_qvel
+    for _ in range(int(round(2.0 / env.dt))):
+        _, _, done, _ = env.step(torch.zeros(4, 29))
+        done = done.numpy().astype(bool)
+        alive &= ~(done & ~env.t_truncated.numpy().astype(bool))
+        lag = np.linalg.norm(env.t_applied[:, :2].numpy() - env.world.qvel.numpy()[:, a : a + 2], axis=1)
+        lags += list(lag[alive & ~done])
+    assert len(lags) > 0 and np.mean(lags) > 0.02
+    assert result["human_lag"] == pytest.approx(np.mean(lags), rel=1e-4)
+    assert result["human_lag"] != pytest.approx(result["lin_vel_err"], rel=0.05)
+
+
 @pytest.mark.parametrize("obj", list(carry.OBJECTS))
 def test_slope_scenario_starts_the_human_on_the_ramp_and_the_robot_below_it(obj):
     """At reset in the carry eval's slope scenario the ground under the human's hands (the support body) is the

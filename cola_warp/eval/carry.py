@@ -2,9 +2,12 @@
 
 Per step of every alive world: Lin. Vel. |v_robot - v_human| (horizontal), Ang. Vel. |w_robot - w_human| (yaw),
 Height Err. |h_human end - h_robot end|, Avg E.F. |F_support-object| (horizontal); means over alive steps, then
-mean and spread (standard deviation) over seeds. Also the share of worlds whose episode ended in a fall or a
-dropped object, and the seconds a world lived (the rollout's length for one that never failed): the per-step
-means cover only the steps before a failure, so a policy that fails early is read beside how long it lived.
+mean and spread (standard deviation) over seeds. Beside the paper's four, Human lag |v_applied - v_human|
+(horizontal): how far the human falls short of the velocity it means to walk at. Lin. Vel. is relative to the
+human's actual motion, so a robot that stands its ground and holds the human back reads well there; here it does
+not. Also the share of worlds whose episode ended in a fall or a dropped object, and the seconds a world lived
+(the rollout's length for one that never failed): the per-step means cover only the steps before a failure, so a
+policy that fails early is read beside how long it lived.
 Physics nominal (no domain randomization), object length nominal.
 """
 
@@ -20,7 +23,7 @@ from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_confi
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
 
-METRICS = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force", "fell", "dropped", "lived_s")
+METRICS = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force", "human_lag", "fell", "dropped", "lived_s")
 MASSES = {"nominal": (1.0, 1.0), "heavy": (1.5, 1.5)}
 """Object mass factors: the training range's centre, and half again heavier than its default (outside every
 object's training range)."""
@@ -71,7 +74,7 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
     alive = torch.ones(env.num_envs, dtype=torch.bool, device=dev)
     fell = torch.zeros_like(alive)
     dropped = torch.zeros_like(alive)
-    sums, count = torch.zeros(4, device=dev), torch.zeros((), device=dev)
+    sums, count = torch.zeros(5, device=dev), torch.zeros((), device=dev)
     lived = torch.zeros(env.num_envs, device=dev)
     for _ in range(steps):
         obs, _, done, _ = env.step(policy(obs))
@@ -84,7 +87,8 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
         errs = torch.stack([(v[:, :2] - sv[:, :2]).norm(dim=1),
                             (env.t_robot_ang_vel[:, 2] - env.t_carry_support_yaw_rate).abs(),
                             (env.t_carry_human_end[:, 2] - env.t_carry_robot_end[:, 2]).abs(),
-                            env.t_carry_force[:, :2].norm(dim=1)])  # fmt: skip
+                            env.t_carry_force[:, :2].norm(dim=1),
+                            (env.t_applied[:, :2] - sv[:, :2]).norm(dim=1)])  # fmt: skip
         live = alive & ~done.bool()
         sums += (errs * live).sum(dim=1)
         count += live.sum()
@@ -121,9 +125,10 @@ def _spread(values: list[float]) -> tuple[float, float]:
 def markdown(results: dict[str, dict], by_scenario: bool = False) -> str:
     """The paper's table: one row per policy (means over scenarios ± the spread over seeds), optionally per scenario."""
     head = (
-        "| policy | Lin. Vel. (m/s) | Ang. Vel. (rad/s) | Height Err. (m) | Avg E.F. (N) | fell | dropped | lived (s) |"
+        "| policy | Lin. Vel. (m/s) | Ang. Vel. (rad/s) | Height Err. (m) | Avg E.F. (N) | Human lag (m/s) "
+        "| fell | dropped | lived (s) |"
     )
-    lines = [head, "|" + "---|" * 8]
+    lines = [head, "|" + "---|" * 9]
 
     def row(label: str, r: dict) -> str:
         cells = [f"{r[m][0]:.2f} ± {r[m][1]:.2f}" if m in ("interaction_force", "lived_s")
