@@ -168,6 +168,18 @@ def test_force_ramp_detects_a_scripted_policy_starting_at_a_known_force():
     assert sweeps.onset_force(sweeps.force_ramp(env, held, seconds=2.0, max_force=24.0)) is None
 
 
+def test_held_force_sweep_reads_the_speed_a_held_push_leads_to():
+    """The same scripted policy under forces switched on at 0.5 s and held: it stands under 10 N and walks at
+    0.3 m/s under 20 N, and the sweep reads those speeds (the standing one to within what the held, limp robot
+    drifts inside one step)."""
+    env = sweeps.sweep_env(2, "cpu", 1, 10)
+    hand = env.hand_bodies[0]
+    scripted = Holder(env, go=lambda: float(env.world.xfrc_applied[0, hand, 0]) * 2 >= 15.0, speed=0.3)
+    speeds = sweeps.held_force(env, scripted, forces=(10.0, 20.0), seconds=2.0, start=0.5, tail=1.0)
+    assert list(speeds) == [10.0, 20.0]
+    assert abs(speeds[10.0]) < 0.05 and speeds[20.0] == pytest.approx(0.3, abs=0.05)
+
+
 def test_carry_sweep_human_holds_its_end_but_pushes_nothing_sideways():
     """In the carry sweep's env the human puts no horizontal force or yaw torque on the object (the support body's
     applied wrench, read back every step of a WBC rollout under a forward palm force), carries its end with a

@@ -188,7 +188,8 @@ def _sweep(args) -> int:
         verticals[name] = sweeps.vertical(env, policy)
         last_2s = int(round(2.0 / env.dt))
         heights = {f: float(tr.height[-last_2s:].mean()) for f, tr in verticals[name].items()}
-        summary[name] = {"onset_force": sweeps.onset_force(ramps[name]), "height_under_force": heights}
+        summary[name] = {"onset_force": sweeps.onset_force(ramps[name]), "height_under_force": heights,
+                         "speed_under_held_force": sweeps.held_force(env, policy)}  # fmt: skip
     sweeps.plot_force_ramp(ramps, str(out / "force_ramp.png"))
     sweeps.plot_vertical(verticals, str(out / "vertical.png"))
     if args.rrd:
@@ -196,7 +197,9 @@ def _sweep(args) -> int:
     for name, s in summary.items():
         onset = "does not follow" if s["onset_force"] is None else f"follows from {s['onset_force']:.1f} N"
         heights = ", ".join(f"{f:g} N up on each palm: {h:.3f} m" for f, h in s["height_under_force"].items())
-        print(f"{name}: {onset}; pelvis {heights}")
+        held = " / ".join(f"{v:.2f}" for v in s["speed_under_held_force"].values())
+        forces = " / ".join(f"{f:g}" for f in s["speed_under_held_force"])
+        print(f"{name}: {onset}; pelvis {heights}; forward {held} m/s under {forces} N held")
     print(f"plots: {out / 'force_ramp.png'}, {out / 'vertical.png'}" + (f"; Rerun: {args.rrd}" if args.rrd else ""))
     _write(args.json, summary)
     return 0

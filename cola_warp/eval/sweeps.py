@@ -2,7 +2,8 @@
 
 - force ramp: a horizontal force on the palms (half on each, along the robot's forward axis) rising linearly,
   the base's forward velocity against it, and the force at which the robot starts to follow;
-- vertical: constant upward forces on each palm, the pelvis height under each.
+- vertical: constant upward forces on each palm, the pelvis height under each;
+- held: forward palm forces switched on at once and held, the forward speed they lead to.
 
 By default the robot carries an object whose far end a passive human holds (`PASSIVE_HUMAN`: it carries its end's
 weight at its start height and keeps its hands level, but puts no horizontal force or yaw torque on the object),
@@ -100,6 +101,22 @@ def run(env: ColaEnv, policy: Policy, seconds: float, force_at) -> Trace:
 def force_ramp(env: ColaEnv, policy: Policy, seconds: float = 10.0, max_force: float = 40.0) -> Trace:
     """A forward palm force rising linearly from 0 to `max_force` over `seconds`."""
     return run(env, policy, seconds, lambda t: (max_force * t / seconds, 0.0, 0.0))
+
+
+HELD_FORCES = (10.0, 20.0, 30.0)
+"""The held sweep's forward palm forces (over both palms), N."""
+
+
+def held_force(env: ColaEnv, policy: Policy, forces=HELD_FORCES, seconds: float = 6.0, start: float = 1.0,
+               tail: float = 3.0) -> dict[float, float]:  # fmt: skip
+    """A forward palm force of each of `forces`, switched on at `start` s and held: the mean forward speed over
+    the last `tail` s of each run, keyed by the force. A force that comes at once, where the ramp's comes slowly:
+    does the robot walk with a push it cannot lean against?"""
+    out = {}
+    for f in forces:
+        tr = run(env, policy, seconds, lambda t, f=f: (f if t >= start else 0.0, 0.0, 0.0))
+        out[f] = float(tr.forward_speed[tr.time >= seconds - tail].mean())
+    return out
 
 
 def onset_force(trace: Trace, speed: float = FOLLOW_SPEED, hold: float = FOLLOW_SECONDS) -> float | None:
