@@ -15,7 +15,7 @@ import numpy as np
 import warp as wp
 
 from cola_warp.assets.scene import Scene
-from cola_warp.kernels.common import Ground, ground_plane
+from cola_warp.kernels.common import Ground, ground_plane, make_ground
 
 NEIGHBOURHOOD = 1
 """Cells searched on each side of the cell under a sphere's centre (0.1 m cells against 1 cm spheres)."""
@@ -173,10 +173,7 @@ class SolePlanes:
         self.model, self.data, self.num_worlds, self.device = model, data, num_worlds, device
         pairs = scene.sole_planes
         self.count = len(pairs)
-        self.ground = Ground()
-        self.ground.tiled, self.ground.slope_start, self.ground.slope_tan = 1, 0.0, 0.0
-        self.ground.heights = wp.array(grid.heights.astype(np.float32), dtype=float, device=device)
-        self.ground.origin, self.ground.resolution = wp.vec2(*grid.origin), float(grid.resolution)
+        self.ground = make_ground(grid, device=device)
         self.spheres = wp.array(pairs[:, 0].astype(np.int32), dtype=int, device=device)
         self.mocaps = wp.array(m.body_mocapid[m.geom_bodyid[pairs[:, 1]]].astype(np.int32), dtype=int, device=device)
         self.bodies = wp.array(m.geom_bodyid[pairs[:, 0]].astype(np.int32), dtype=int, device=device)

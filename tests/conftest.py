@@ -56,14 +56,9 @@ def zeros():
 
 def flat_ground(device: str = "cpu"):
     """The kernels' Ground struct for flat ground at z = 0."""
-    import warp as wp
+    from cola_warp.kernels.common import make_ground
 
-    from cola_warp.kernels.common import Ground
-
-    g = Ground()
-    g.slope_start, g.slope_tan, g.tiled = 0.0, 0.0, 0
-    g.heights, g.origin, g.resolution = wp.zeros((2, 2), dtype=float, device=device), wp.vec2(0.0, 0.0), 1.0
-    return g
+    return make_ground(None, device=device)
 
 
 def lowest_point(m: mujoco.MjModel, d: mujoco.MjData, g: int) -> float:

@@ -301,12 +301,9 @@ def test_push_and_read():
 
 # -- terminations ------------------------------------------------------------------------------------------
 def _ramp(start: float, tan: float):
-    from cola_warp.kernels.common import Ground
+    from cola_warp.kernels.common import make_ground
 
-    g = Ground()
-    g.slope_start, g.slope_tan, g.tiled = start, tan, 0
-    g.heights, g.origin, g.resolution = wp.zeros((2, 2), dtype=float, device=DEV), wp.vec2(0.0, 0.0), 1.0
-    return g
+    return make_ground(None, start, tan, DEV)
 
 
 def test_flag_grounded_bodies():

@@ -3,6 +3,7 @@ surface point against a numpy reference, the contacts against native MuJoCo's he
 against the next step's poses, resets, friction."""
 
 import dataclasses
+from types import SimpleNamespace
 
 import mujoco
 import mujoco_warp as mjw
@@ -67,10 +68,7 @@ def test_nearest_surface_matches_a_numpy_reference():
         n[i] = wp.spatial_bottom(s)
 
     q, n = (wp.zeros(200, dtype=wp.vec3, device=DEV) for _ in range(2))
-    ground = K_common.Ground()
-    ground.tiled, ground.slope_start, ground.slope_tan = 1, 0.0, 0.0
-    ground.heights = wp.array(heights.astype(np.float32), dtype=float, device=DEV)
-    ground.origin, ground.resolution = wp.vec2(*origin), res
+    ground = K_common.make_ground(SimpleNamespace(heights=heights, origin=origin, resolution=res), device=DEV)
     wp.launch(run, 200, inputs=[ground, wp.array(p.astype(np.float32), dtype=wp.vec3, device=DEV)], outputs=[q, n],
               device=DEV)  # fmt: skip
     q, n = q.numpy(), n.numpy()

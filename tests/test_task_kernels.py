@@ -54,10 +54,7 @@ def struct(cls, shapes, n, values=None):
 
 def _ramp(start: float, tan: float) -> K_common.Ground:
     """Flat ground rising along +x from `start` with gradient `tan` (the slope terrain)."""
-    g = K_common.Ground()
-    g.slope_start, g.slope_tan, g.tiled = start, tan, 0
-    g.heights, g.origin, g.resolution = wp.zeros((2, 2), dtype=float, device=DEV), wp.vec2(0.0, 0.0), 1.0
-    return g
+    return K_common.make_ground(None, start, tan, DEV)
 
 
 def quat_xyzw(n):

@@ -45,10 +45,7 @@ def test_heights_are_mujocos(tiles):
                rng.uniform(g.origin[1] + 0.05, g.origin[1] + g.levels * g.tile_size - 0.05, 300)]  # fmt: skip
     native = _ray_heights(tiles, xy)
     np.testing.assert_allclose(g.height_at(xy[:, 0], xy[:, 1]), native, atol=1e-6)
-    ground = K_common.Ground()
-    ground.slope_start, ground.slope_tan, ground.tiled = 0.0, 0.0, 1
-    ground.heights = wp.array(g.heights.astype(np.float32), dtype=float, device=DEV)
-    ground.origin, ground.resolution = wp.vec2(*g.origin), g.resolution
+    ground = K_common.make_ground(g, device=DEV)
 
     @wp.kernel
     def sample(ground: K_common.Ground, xy: wp.array[wp.vec2], out: wp.array[float]):

@@ -1,5 +1,6 @@
 """Small @wp.func helpers shared by the task kernels (MuJoCo quaternions are w-first)."""
 
+import numpy as np
 import warp as wp
 
 
@@ -59,6 +60,18 @@ class Ground:
     """World (x, y) of sample (0, 0)."""
     resolution: float
     """Grid spacing, m."""
+
+
+def make_ground(grid, slope_start: float = 0.0, slope_tan: float = 0.0, device: str = "cpu") -> Ground:
+    """The Ground for the kernels: a tiled heightfield when `grid` (heights, origin, resolution) is given, else flat
+    or the ramp that `slope_start` and `slope_tan` describe (an unused 2x2 grid stands in for the heights)."""
+    g = Ground()
+    g.slope_start, g.slope_tan, g.tiled = float(slope_start), float(slope_tan), int(grid is not None)
+    heights = grid.heights if grid is not None else np.zeros((2, 2))
+    g.heights = wp.array(np.asarray(heights, dtype=np.float32), dtype=float, device=device)
+    g.origin = wp.vec2(*(grid.origin if grid is not None else (0.0, 0.0)))
+    g.resolution = float(grid.resolution if grid is not None else 1.0)
+    return g
 
 
 @wp.func

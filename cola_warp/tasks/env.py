@@ -209,20 +209,12 @@ class ColaEnv:
             self.obj_first_geom = 0
 
     def _ground(self) -> K_common.Ground:
-        """The ground as the kernels read it."""
-        sc, grid, g = self.cfg.scene, self.scene.grid, K_common.Ground()
-        g.slope_start = sc.slope_start
-        g.slope_tan = float(np.tan(np.deg2rad(sc.slope_deg))) if sc.terrain == "slope" else 0.0
-        g.tiled = int(grid is not None)
-        planes = self.world.sole_planes
-        if planes is not None:  # the soles' planes already hold the heights on the device
-            g.heights = planes.ground.heights
-        else:
-            heights = grid.heights if grid is not None else np.zeros((2, 2))
-            g.heights = wp.array(heights.astype(np.float32), dtype=float, device=self.world.device)
-        g.origin = wp.vec2(*(grid.origin if grid is not None else (0.0, 0.0)))
-        g.resolution = float(grid.resolution if grid is not None else 1.0)
-        return g
+        """The ground as the kernels read it (the soles' planes' own where they have one: one copy of the heights)."""
+        if self.world.sole_planes is not None:
+            return self.world.sole_planes.ground
+        sc = self.cfg.scene
+        slope_tan = float(np.tan(np.deg2rad(sc.slope_deg))) if sc.terrain == "slope" else 0.0
+        return K_common.make_ground(self.scene.grid, sc.slope_start, slope_tan, self.world.device)
 
     def _tiles(self) -> "K_cur.Tiles | None":
         grid = self.scene.grid
