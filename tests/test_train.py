@@ -33,6 +33,12 @@ def test_each_stage_writes_checkpoints_and_logs(chain):
         rows = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
         assert [r["it"] for r in rows] == [1, 2]
         assert rows[0]["time"] <= rows[1]["time"] and rows[1]["steps_per_s"] > 0
+        losses = ("behavior",) if stage == "student" else ("value", "surrogate", "entropy")
+        for row in rows:  # rsl-rl's update losses, one key each
+            assert sorted(k for k in row if k.startswith("loss_")) == sorted(f"loss_{k}" for k in losses)
+            assert all(np.isfinite(row[f"loss_{k}"]) for k in losses)
+        if stage == "student":
+            assert all(r["loss_behavior"] >= 0 for r in rows)
 
 
 def test_wbc_trains_on_the_tiled_terrain(tmp_path, capsys):

@@ -17,6 +17,7 @@ PANELS = (
     ("metric_height_err", "height err (m)"),
     ("metric_interaction_force", "interaction force (N)"),
     ("terrain_level", "mean terrain level"),
+    ("loss_behavior", "distillation loss (MSE to the teacher)"),
 )
 """progress.jsonl keys plotted, with their axis labels (a key no run logged is left out)."""
 

@@ -134,12 +134,16 @@ class _Checkpointing:
         log["action_std"] = float(kw["action_std"].detach().mean())
         log["learning_rate"] = float(kw["learning_rate"])
         log["episode_length"] = statistics.mean(lg.lenbuffer) if len(lg.lenbuffer) else float("nan")
+        losses = {f"loss_{k}": float(v) for k, v in (kw.get("loss_dict") or {}).items()}
+        log.update(losses)
         track = "  ".join(f"{k}={log[k]:.3f}" for k in ("rew_track_lin_vel", "rew_obj_lin_vel", "metric_lin_vel_err",
                           "metric_ang_vel_err", "metric_height_err") if k in log)  # fmt: skip
         failed = "  ".join(f"{k}={log[k]:.3f}" for k in ("term_diverged", "term_overflow") if log.get(k, 0.0) > 0)
         if "terrain_level" in log:
             failed = f"terrain_level={log['terrain_level']:.2f}  {failed}"
         track = f"{track}  {failed}" if failed else track
+        if "loss_behavior" in losses:  # distillation's one loss says how far the student is from its teacher
+            track = f"{track}  loss_behavior={losses['loss_behavior']:.4f}"
         print(f"[{self.layout['stage']}] it {it + 1}/{total}  {fps:,.0f} steps/s  collect {kw['collect_time']:.2f}s  "
               f"learn {kw['learn_time']:.2f}s  reward {reward:.3f}  ep_len {log['episode_length']:.0f}  {track}  "
               f"std {log['action_std']:.2f}  eta {eta:.0f}s", flush=True)  # fmt: skip
