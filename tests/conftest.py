@@ -56,9 +56,14 @@ def zeros():
 
 def flat_ground(device: str = "cpu"):
     """The kernels' Ground struct for flat ground at z = 0."""
+    return ramp_ground(0.0, 0.0, device)
+
+
+def ramp_ground(start: float, tan: float, device: str = "cpu"):
+    """The kernels' Ground struct for the slope terrain: flat, rising along +x from `start` with gradient `tan`."""
     from cola_warp.kernels.common import make_ground
 
-    return make_ground(None, device=device)
+    return make_ground(None, start, tan, device)
 
 
 def lowest_point(m: mujoco.MjModel, d: mujoco.MjData, g: int) -> float:

@@ -2,6 +2,7 @@
 
 import numpy as np
 import warp as wp
+from conftest import ramp_ground
 from scipy.spatial.transform import Rotation
 
 from cola_warp.kernels import actions as K_act
@@ -300,12 +301,6 @@ def test_push_and_read():
 
 
 # -- terminations ------------------------------------------------------------------------------------------
-def _ramp(start: float, tan: float):
-    from cola_warp.kernels.common import make_ground
-
-    return make_ground(None, start, tan, DEV)
-
-
 def test_flag_grounded_bodies():
     """A sphere or capsule (radius r, half-length h along its z axis) flags its world when the sphere at either end
     or the middle meets the plane of the ground under it (numpy, on flat ground and a ramp, random poses)."""
@@ -319,7 +314,7 @@ def test_flag_grounded_bodies():
         flags = wp.zeros(n, dtype=wp.int32, device=DEV)
         wp.launch(K_term.flag_grounded_bodies, (n, len(geoms)), inputs=[wp.array(pos, dtype=wp.vec3, device=DEV),
                   wp.array(mats, dtype=wp.mat33, device=DEV), arr(geoms, int), arr(radius), arr(half),
-                  _ramp(start, tan)], outputs=[flags], device=DEV)  # fmt: skip
+                  ramp_ground(start, tan, DEV)], outputs=[flags], device=DEV)  # fmt: skip
         want = np.zeros(n, np.int32)
         for i, g in enumerate(geoms):
             for k in (-1.0, 0.0, 1.0):

@@ -4,11 +4,11 @@ terminations, metrics, observations, object reset), each against a small numpy r
 import numpy as np
 import pytest
 import warp as wp
+from conftest import ramp_ground
 from scipy.spatial.transform import Rotation
 
 from cola_warp.assets.objects import OBJECTS, resolve_objects
 from cola_warp.kernels import commands as K_cmd
-from cola_warp.kernels import common as K_common
 from cola_warp.kernels import metrics as K_met
 from cola_warp.kernels import observations as K_obs
 from cola_warp.kernels import resets as K_reset
@@ -50,11 +50,6 @@ def struct(cls, shapes, n, values=None):
         host[name] = v
         setattr(out, name, wp.array(v, dtype=dtype, device=DEV))
     return out, host
-
-
-def _ramp(start: float, tan: float) -> K_common.Ground:
-    """Flat ground rising along +x from `start` with gradient `tan` (the slope terrain)."""
-    return K_common.make_ground(None, start, tan, DEV)
 
 
 def quat_xyzw(n):
@@ -152,7 +147,7 @@ def test_support_wrench(push):
     qpos[:, 0] = rand(n, lo=0.0, hi=3.0)  # on and off a ramp: the height target is above the ground there
     wp.launch(K_sup.support_wrench, n, inputs=[
         arr(qpos), arr(qvel), 0, 0, 1, dt, grav, arr(gains), L, ms, arr(mo), arr(share), arr(tv, wp.vec2), arr(th),
-        arr(twz), _ramp(1.0, 0.2), state], outputs=[xfrc], device=DEV)  # fmt: skip
+        arr(twz), ramp_ground(1.0, 0.2, DEV), state], outputs=[xfrc], device=DEV)  # fmt: skip
     above = th + np.maximum(qpos[:, 0] - 1.0, 0.0) * 0.2
     ref, new = _support_ref(qpos, qvel, gains, vals, ms, mo, share, tv, above, twz, st, dt, grav)
     np.testing.assert_allclose(xfrc.numpy()[:, 1], ref, rtol=2e-4, atol=2e-3)
@@ -207,7 +202,7 @@ def test_derive_state():
     wp.launch(K_state.derive_state, n, inputs=[
         arr(qpos), arr(qvel), arr(xpos, wp.vec3), arr(xquat, wp.quat), arr(xipos, wp.vec3), arr(site, wp.vec3),
         wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), wp.vec2i(3, 5), wp.vec2i(*feet), 2, arr(sole, wp.vec3), arr(radius), 4,
-        13, 4, dt, _ramp(*slope), arr(length), arr(fresh, wp.int32), robot, carry], device=DEV)  # fmt: skip
+        13, 4, dt, ramp_ground(*slope, DEV), arr(length), arr(fresh, wp.int32), robot, carry], device=DEV)  # fmt: skip
     rot = Rotation.from_quat(q)
     ground = lambda x: np.maximum(0.0, (x - slope[0]) * slope[1])  # noqa: E731
     normal_z = lambda x: np.where(x > slope[0], np.cos(np.arctan(slope[1])), 1.0)  # noqa: E731
@@ -504,7 +499,7 @@ def test_command_tail(source):
     out = wp.zeros((n, off + K_obs.COMMAND_DIM), dtype=float, device=DEV)
     view = _view(int(source != 2 and source != 3), int(not carry), int(carry), source)
     wp.launch(K_obs.command_tail, n, inputs=[arr(qpos), arr(goal), arr(ee, wp.transform), arr(com, wp.vec3), view,
-              _ramp(1.0, 0.2), off], outputs=[out], device=DEV)  # fmt: skip
+              ramp_ground(1.0, 0.2, DEV), off], outputs=[out], device=DEV)  # fmt: skip
     o = out.numpy()[:, off:]
     vel = goal[:, :3].copy()
     if carry:  # world frame, rotated into the heading frame
@@ -555,7 +550,7 @@ def test_privileged_frame_tail_and_critic():
     # critic: local base velocity, height, force in the heading frame, the same foot contact flag as the rewards
     out = wp.zeros((n, K_obs.CRITIC_DIM), dtype=float, device=DEV)
     wp.launch(K_obs.critic_extras, n, inputs=[arr(qpos), arr(qvel), robot, carry, 1, arr(fresh, wp.int32),
-              _ramp(1.0, 0.0)], outputs=[out], device=DEV)  # fmt: skip
+              ramp_ground(1.0, 0.0, DEV)], outputs=[out], device=DEV)  # fmt: skip
     o = out.numpy()
     np.testing.assert_allclose(o[:, :3], Rotation.from_quat(q).inv().apply(qvel[:, :3]), rtol=1e-4, atol=1e-5)
     live = [0, 2, 3]
