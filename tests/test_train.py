@@ -422,6 +422,33 @@ def test_baselines_train_and_export(chain, tmp_path):
     _exported_matches_model(latest(tr_run), student, tmp_path / "tr_export")
 
 
+def test_explicit_goal_starts_as_its_base_on_the_given_command(chain):
+    """A fresh explicit-goal teacher estimates the command its policy group shows (an offset near zero) and so acts
+    as its frozen stage-1 base; with the offset's last layer zeroed the two agree exactly, and a known offset moves
+    only the goal columns the base reads."""
+    from cola_warp.train.models import GOAL_DIM, estimated_goal
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    wbc = str(latest(chain["wbc"]))
+    runner, _ = build(TrainArgs(stage="teacher", num_envs=3, device="cpu", base=wbc, baseline="explicit_goal"), None)
+    model = runner.alg.get_policy().eval()
+    obs = runner.vec.get_observations()
+    proprio = obs[model.base.obs_groups[0]]
+    with torch.no_grad():
+        offset = model.mlp(model.get_latent(obs))
+        base = model.base(obs)
+        assert float(offset.abs().max()) < 0.05
+        last = [m for m in model.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.zero_()
+        torch.testing.assert_close(model(obs), base, atol=1e-6, rtol=1e-6)
+        shift = torch.tensor([0.3, -0.2, 0.5, -0.1])
+        last.bias.copy_(shift)
+        goal = estimated_goal(proprio, model.mlp(model.get_latent(obs)), model.command_at)
+    at = model.command_at
+    torch.testing.assert_close(goal, proprio[:, at : at + GOAL_DIM] + shift)
+
+
 def test_vanilla_mlp_starts_from_the_wbc_weights(chain, tmp_path):
     from cola_warp.train.models import load_actor_state
     from cola_warp.train.runner import build

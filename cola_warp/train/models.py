@@ -45,10 +45,8 @@ class ResidualMLPModel(MLPModel):
             self.base.load_state_dict(load_actor_state(base_checkpoint))
         self.base.requires_grad_(False)
         self.base.eval()
-        last = [m for m in self.mlp.modules() if isinstance(m, nn.Linear)][-1]
-        with torch.no_grad():
-            last.weight.mul_(residual_init_scale)
-            last.bias.zero_()
+        self.residual_init_scale = residual_init_scale
+        shrink_last_layer(self.mlp, residual_init_scale)
 
     def train(self, mode: bool = True) -> "ResidualMLPModel":
         super().train(mode)
@@ -110,19 +108,22 @@ class ResidualCriticModel(MLPModel):
 
 
 class GoalEstimationModel(ResidualMLPModel):
-    """Baseline "explicit goal estimation": the MLP predicts the WBC command (vx, vy, wz, height) that the
-    frozen base then follows; no residual on the actions."""
+    """Baseline "explicit goal estimation": the MLP estimates the WBC command (vx, vy, wz, height) that the
+    frozen base then follows; no residual on the actions. The estimate is the command the policy group shows
+    plus the MLP's output, whose last layer starts near zero, so a fresh model is its base on the given command
+    (the Locomotion baseline) rather than the base under a random command."""
 
     def __init__(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int,
                  **kwargs) -> None:  # fmt: skip
         super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
         hidden = kwargs.get("hidden_dims", (512, 256, 128))
         self.mlp = MLP(self._get_latent_dim(), GOAL_DIM, hidden, kwargs.get("activation", "elu"))
+        shrink_last_layer(self.mlp, self.residual_init_scale)
         self.command_at = int(obs[obs_groups[obs_set][0]].shape[1]) - COMMAND_DIM
 
     def _mean(self, obs: TensorDict) -> torch.Tensor:
-        goal = self.mlp(self.get_latent(obs))
         proprio = obs[self.base.obs_groups[0]]
+        goal = estimated_goal(proprio, self.mlp(self.get_latent(obs)), self.command_at)
         return self.base.mlp(self.base.obs_normalizer(with_goal(proprio, goal, self.command_at)))
 
     def as_jit(self) -> nn.Module:
@@ -130,6 +131,19 @@ class GoalEstimationModel(ResidualMLPModel):
 
     def as_onnx(self, verbose: bool) -> nn.Module:
         return _ExportGoal(self)
+
+
+def shrink_last_layer(mlp: nn.Module, scale: float) -> None:
+    """Scale the last linear layer's weights by `scale` and zero its bias: the MLP's output starts near zero."""
+    last = [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
+    with torch.no_grad():
+        last.weight.mul_(scale)
+        last.bias.zero_()
+
+
+def estimated_goal(proprio: torch.Tensor, offset: torch.Tensor, at: int) -> torch.Tensor:
+    """The explicit-goal baseline's command: the observation's goal columns from `at` on plus `offset`."""
+    return proprio[:, at : at + offset.shape[1]] + offset
 
 
 def with_goal(proprio: torch.Tensor, goal: torch.Tensor, at: int) -> torch.Tensor:
@@ -284,5 +298,6 @@ class _ExportGoal(_ExportResidual):
         self.command_at = model.command_at
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        goal = self.mlp(self.obs_normalizer(x))
-        return self.base_mlp(self.base_normalizer(with_goal(x[:, : self.base_dim], goal, self.command_at)))
+        proprio = x[:, : self.base_dim]
+        goal = estimated_goal(proprio, self.mlp(self.obs_normalizer(x)), self.command_at)
+        return self.base_mlp(self.base_normalizer(with_goal(proprio, goal, self.command_at)))
