@@ -291,6 +291,29 @@ def test_learning_curves(tmp_path):
             curves.read_progress(tmp_path / bad)
 
 
+def test_curves_keep_each_runs_colour_in_every_panel(tmp_path, monkeypatch):
+    """A teacher logs no distillation loss and a student does: the student's line has the same colour in the loss
+    panel as in the reward panel (the loss panel is not coloured by its own order of lines), and so has the legend."""
+    import matplotlib.pyplot as plt
+
+    from cola_warp.eval import curves
+
+    figures = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    it = np.arange(1, 31.0)
+    teacher = {"it": it, "reward": np.linspace(0, 1, 30)}
+    student = {"it": it, "reward": np.linspace(1, 0, 30), "loss_behavior": np.linspace(2, 0, 30)}
+    assert curves.plot_curves({"teacher": teacher, "student": student}, str(tmp_path / "c.png")) == [
+        "reward", "loss_behavior"]  # fmt: skip
+    axes = [ax for ax in figures[0].axes if ax.lines]
+    colour = {line.get_label(): line.get_color() for line in axes[0].lines}
+    assert colour["teacher"] != colour["student"]
+    assert [line.get_color() for line in axes[1].lines] == [colour["student"]]
+    legend = figures[0].axes[-1].get_legend() or figures[0].legends[0]
+    assert [h.get_color() for h in legend.legend_handles] == [colour["teacher"], colour["student"]]
+    plt.close(figures[0])
+
+
 def test_gait_probe_reads_a_lifted_leg_and_a_held_velocity():
     """The probe's env only ever commands its fixed command. A robot whose left hip pitches -0.8 rad and knee bends
     1.2 rad stands on its right foot for the first 0.4 s (before it tips): single stance on every counted step and

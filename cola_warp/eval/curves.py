@@ -66,16 +66,19 @@ def plot_curves(runs: dict[str, dict[str, np.ndarray]], path: str, smooth: int =
     cols = min(len(keys), 3)
     rows = math.ceil(len(keys) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 3.2 * rows), squeeze=False)
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    color = {name: cycle[i % len(cycle)] for i, name in enumerate(runs)}  # a run keeps its colour in every panel
     for ax, (key, label) in zip(axes.flat, keys, strict=False):
         for name, run in runs.items():
             if key in run:
-                ax.plot(run["it"], trailing_mean(run[key], smooth), label=name)
+                ax.plot(run["it"], trailing_mean(run[key], smooth), label=name, color=color[name])
         ax.set(xlabel="iteration", title=label)
         ax.grid(alpha=0.3)
     free = list(axes.flat)[len(keys) :]
     for ax in free:
         ax.axis("off")
-    handles, labels = axes.flat[0].get_legend_handles_labels()
+    handles = [plt.Line2D([], [], color=color[name]) for name in runs]
+    labels = list(runs)
     if free:
         free[0].legend(handles, labels, loc="center", fontsize="small")
         fig.tight_layout()
