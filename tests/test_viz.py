@@ -159,6 +159,25 @@ def test_training_checkpoint_runs(tmp_path: Path) -> None:
     assert code == 0
 
 
+def test_every_shipped_onnx_has_its_metadata_and_acts() -> None:
+    """Each ONNX in the package has its .json beside it, reads as many inputs as the json's observation groups hold,
+    and returns 29 finite actions for a zero observation; a mode in its name is the json's."""
+    import onnxruntime as ort
+
+    shipped = sorted(POLICY_DIR.glob("*.onnx"))
+    assert {"wbc.onnx", "teacher_leader.onnx", "student_follower.onnx"} <= {p.name for p in shipped}
+    for path in shipped:
+        meta = json.loads(path.with_suffix(".json").read_text())
+        sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        width = sess.get_inputs()[0].shape[-1]
+        assert width == sum(meta["obs_dims"].values()), path.name
+        (actions,) = sess.run(None, {sess.get_inputs()[0].name: np.zeros((1, width), np.float32)})
+        assert actions.shape == (1, 29) and np.isfinite(actions).all(), path.name
+        assert len(meta["joint_names"]) == len(meta["default_pose"]) == len(meta["kp"]) == 29, path.name
+        named = [m for m in ("leader", "follower") if m in path.stem]
+        assert named in ([], [meta.get("mode")]), path.name
+
+
 def test_shipped_policy_is_the_stages_own_onnx(tmp_path: Path) -> None:
     """viz and eval default to the ONNX export named after the stage (and the carry stages' mode); a policy of
     another stage or mode is never taken."""
