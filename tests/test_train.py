@@ -426,7 +426,7 @@ def test_explicit_goal_starts_as_its_base_on_the_given_command(chain):
     """A fresh explicit-goal teacher estimates the command its policy group shows (an offset near zero) and so acts
     as its frozen stage-1 base; with the offset's last layer zeroed the two agree exactly, and a known offset moves
     only the goal columns the base reads."""
-    from cola_warp.train.models import GOAL_DIM, estimated_goal
+    from cola_warp.train.models import GOAL_DIM, estimated_goal, last_linear
     from cola_warp.train.runner import build
     from cola_warp.train.stages import TrainArgs
 
@@ -439,7 +439,7 @@ def test_explicit_goal_starts_as_its_base_on_the_given_command(chain):
         offset = model.mlp(model.get_latent(obs))
         base = model.base(obs)
         assert float(offset.abs().max()) < 0.05
-        last = [m for m in model.mlp.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last = last_linear(model.mlp)
         last.weight.zero_()
         torch.testing.assert_close(model(obs), base, atol=1e-6, rtol=1e-6)
         shift = torch.tensor([0.3, -0.2, 0.5, -0.1])

@@ -91,10 +91,7 @@ class ResidualCriticModel(MLPModel):
             self.base.load_state_dict(load_actor_state(base_checkpoint, "critic"))
         self.base.requires_grad_(False)
         self.base.eval()
-        last = [m for m in self.mlp.modules() if isinstance(m, nn.Linear)][-1]
-        with torch.no_grad():
-            last.weight.zero_()
-            last.bias.zero_()
+        shrink_last_layer(self.mlp, 0.0)
 
     def train(self, mode: bool = True) -> "ResidualCriticModel":
         super().train(mode)
@@ -133,9 +130,14 @@ class GoalEstimationModel(ResidualMLPModel):
         return _ExportGoal(self)
 
 
+def last_linear(mlp: nn.Module) -> nn.Linear:
+    """The MLP's output layer."""
+    return [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
+
+
 def shrink_last_layer(mlp: nn.Module, scale: float) -> None:
     """Scale the last linear layer's weights by `scale` and zero its bias: the MLP's output starts near zero."""
-    last = [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
+    last = last_linear(mlp)
     with torch.no_grad():
         last.weight.mul_(scale)
         last.bias.zero_()
