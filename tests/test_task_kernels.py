@@ -313,6 +313,7 @@ def test_compute_rewards():
         v = r["lin_vel"]
         vh = np.stack([c_ * v[:, 0] + s_ * v[:, 1], -s_ * v[:, 0] + c_ * v[:, 1]], axis=1)
         val["track_lin_vel"] = np.exp(-((vh - goal[:, :2]) ** 2).sum(1) / 0.25)
+        val["track_lin_vel_fine"] = np.exp(-((vh - goal[:, :2]) ** 2).sum(1) / 0.04)
         val["track_ang_vel"] = np.exp(-((r["ang_vel"][:, 2] - goal[:, 2]) ** 2) / 0.25)
         loose = np.maximum(np.abs(r["height"] - goal[:, 3]) - 0.02, 0)
         val["height_error"], val["height_tracking"] = loose, np.exp(-loose / 0.0625)

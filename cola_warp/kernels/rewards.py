@@ -18,6 +18,7 @@ NUM_TERMS = len(TERM)
 HEIGHT_DEADBAND = 0.02
 HEIGHT_SCALE = 0.0625  # (0.25)^2, the release's std of its height and EE terms
 TRACK_SCALE = 0.25  # (0.5)^2, the release's std of its velocity tracking
+TRACK_FINE_SCALE = 0.04  # (0.2)^2: track_lin_vel_fine's narrow kernel
 AIR_TIME_CAP = 0.4
 MOVING_COMMAND = 0.1  # |v_xy| + |w_z| of a command above this asks for steps (m/s and rad/s, as the release adds them)
 FEET_NEAR, FEET_FAR, KNEES_NEAR, KNEES_FAR = 0.2, 0.42, 0.18, 0.4  # the release's phase-1 distances, m
@@ -34,7 +35,7 @@ EE_POSITION, EE_ORIENTATION, LIN_VEL_Z, ANG_VEL_XY = (_S["ee_position"], _S["ee_
 ORIENTATION, ACTION_RATE, JOINT_ACC, ENERGY = _S["orientation"], _S["action_rate"], _S["joint_acc"], _S["energy"]
 JOINT_LIMITS, DEVIATION_HIP, DEVIATION_ARMS = _S["joint_limits"], _S["deviation_hip"], _S["deviation_arms"]
 DEVIATION_WAIST_YAW, FEET_SLIP, FEET_AIR_TIME = _S["deviation_waist_yaw"], _S["feet_slip"], _S["feet_air_time"]
-STAND_STILL, TERMINATION = _S["stand_still"], _S["termination"]
+STAND_STILL, TERMINATION, TRACK_LIN_VEL_FINE = _S["stand_still"], _S["termination"], _S["track_lin_vel_fine"]
 FEET_HEIGHT, FLY, FEET_TOO_NEAR, FEET_TOO_FAR = _S["feet_height"], _S["fly"], _S["feet_too_near"], _S["feet_too_far"]
 KNEES_TOO_NEAR, KNEES_TOO_FAR = _S["knees_too_near"], _S["knees_too_far"]
 TORSO_ORIENTATION, FEET_YAW, ANKLE_ACTION_RATE = _S["torso_orientation"], _S["feet_yaw"], _S["ankle_action_rate"]
@@ -89,7 +90,9 @@ def compute_rewards(
     yaw_rate = robot.ang_vel[w][2]
 
     # command tracking (WBC)
-    val[TRACK_LIN_VEL] = wp.exp(-((v_head[0] - goal[w, 0]) ** 2.0 + (v_head[1] - goal[w, 1]) ** 2.0) / TRACK_SCALE)
+    lin_err2 = (v_head[0] - goal[w, 0]) ** 2.0 + (v_head[1] - goal[w, 1]) ** 2.0
+    val[TRACK_LIN_VEL] = wp.exp(-lin_err2 / TRACK_SCALE)
+    val[TRACK_LIN_VEL_FINE] = wp.exp(-lin_err2 / TRACK_FINE_SCALE)
     val[TRACK_ANG_VEL] = wp.exp(-((yaw_rate - goal[w, 2]) ** 2.0) / TRACK_SCALE)
     loose = wp.max(wp.abs(robot.height[w] - goal[w, 3]) - HEIGHT_DEADBAND, 0.0)
     val[HEIGHT_ERROR] = loose

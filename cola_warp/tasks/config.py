@@ -70,6 +70,9 @@ class RewardWeights:
     """exp(-|v_xy - v_cmd|^2 / 0.25) in the heading frame (WBC)."""
     track_ang_vel: float = 3.0
     """exp(-(w_z - w_cmd)^2 / 0.25) (WBC)."""
+    track_lin_vel_fine: float = 0.0
+    """exp(-|v_xy - v_cmd|^2 / 0.04) in the heading frame (WBC; off in the release's shape): a narrow kernel, steepest
+    at an error of 0.14 m/s, that pays for the last 0.1-0.3 m/s of a command, where track_lin_vel's is nearly flat."""
     height_error: float = -1.0
     """max(|z - h_cmd| - 0.02, 0), m: the loose linear height penalty (WBC)."""
     height_tracking: float = 1.5
@@ -155,8 +158,8 @@ class RewardWeights:
         return [getattr(self, n) for n in self.names()]
 
 
-WBC_ONLY = ("track_lin_vel", "track_ang_vel", "height_error", "height_tracking", "ee_position", "ee_orientation",
-            "stand_still")  # fmt: skip
+WBC_ONLY = ("track_lin_vel", "track_ang_vel", "track_lin_vel_fine", "height_error", "height_tracking", "ee_position",
+            "ee_orientation", "stand_still")  # fmt: skip
 """Terms that track the WBC's own command: off in the carry env, whose tracking terms are the object's."""
 CARRY_ONLY = ("obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height", "support_force")
 
