@@ -60,6 +60,20 @@ def test_fixed_learning_rate_is_kept_and_logged(chain, tmp_path):
     assert all(1e-5 <= r["learning_rate"] <= 1e-2 for r in adaptive)
 
 
+def test_rate_floor_watch_warns_once_per_stay_at_the_floor():
+    """A KL-adaptive rate that sits at rsl-rl's 1e-5 floor means PPO barely updates (the CPU teacher continuations
+    stayed there for all of their 500 iterations): the watch says so on the patience-th iteration in a row, once per
+    stay, and counts again after the rate has left the floor."""
+    from cola_warp.train.runner import RateFloorWatch
+
+    watch = RateFloorWatch(patience=3)
+    notes = [watch.update(r) for r in (1e-5, 1e-5, 1e-5, 1e-5, 1.5e-5, 1e-5, 1e-5, 1e-5)]
+    assert [n is not None for n in notes] == [False, False, True, False, False, False, False, True]
+    assert "1e-05 floor for 3 iterations" in notes[2] and "--lr-schedule fixed" in notes[2]
+    above = RateFloorWatch(patience=2)
+    assert all(above.update(r) is None for r in (2e-5, 1e-3, 2e-5, 1e-3))
+
+
 def test_episodes_start_at_random_steps(tmp_path, monkeypatch):
     """As in the release, training starts every world at a random step of its episode (uniform over the episode):
     the worlds' step counters differ, so their timeouts do not all come in the same step; the episode statistics
@@ -164,6 +178,7 @@ def test_slim_resume_does_not_jump_the_policy(chain, tmp_path):
     path = slim(latest(chain["wbc"]), tmp_path / "slim.pt")
     runner, _ = build(TrainArgs(stage="wbc", num_envs=4, device="cpu", max_iterations=100), None)
     runner.load_resume(str(path))
+    assert runner.rate_watch is not None  # the adaptive schedule's floor is watched
     alg, kls, rates = runner.alg, [], []
     measure = alg.actor.get_kl_divergence
 

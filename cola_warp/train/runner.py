@@ -24,6 +24,23 @@ ADAPTIVE_FLOOR = 1e-5
 """rsl-rl's lowest adaptive PPO learning rate: where a resume without optimizer moments restarts it."""
 
 
+class RateFloorWatch:
+    """Notices when PPO's KL-adaptive rate sits at its floor: every update then overshoots twice the desired KL, so
+    the policy hardly moves (a low-noise policy resumed on a few CPU worlds stayed there for 500 iterations)."""
+
+    def __init__(self, patience: int = 50, floor: float = ADAPTIVE_FLOOR) -> None:
+        self.patience, self.floor, self.iterations = patience, floor, 0
+
+    def update(self, rate: float) -> str | None:
+        """The warning, on the `patience`-th iteration in a row at the floor (once per stay there), else None."""
+        self.iterations = self.iterations + 1 if rate <= self.floor * (1 + 1e-6) else 0
+        if self.iterations != self.patience:
+            return None
+        return (f"the KL-adaptive learning rate has sat at its {self.floor:g} floor for {self.patience} iterations: "
+                "each update overshoots the desired KL and the policy barely changes; train on more worlds, or "
+                "set --lr-schedule fixed with a --learning-rate")  # fmt: skip
+
+
 class _OutOfTime(Exception):
     """Raised after the iteration that passes `TrainArgs.max_seconds`."""
 
@@ -35,6 +52,8 @@ class _Checkpointing:
     vec: ColaVecEnv
     deadline: float | None = None
     """time.time() past which training stops at the end of an iteration."""
+    rate_watch: RateFloorWatch | None = None
+    """Set under the adaptive PPO schedule."""
 
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
@@ -146,7 +165,9 @@ class _Checkpointing:
             track = f"{track}  loss_behavior={losses['loss_behavior']:.4f}"
         print(f"[{self.layout['stage']}] it {it + 1}/{total}  {fps:,.0f} steps/s  collect {kw['collect_time']:.2f}s  "
               f"learn {kw['learn_time']:.2f}s  reward {reward:.3f}  ep_len {log['episode_length']:.0f}  {track}  "
-              f"std {log['action_std']:.2f}  eta {eta:.0f}s", flush=True)  # fmt: skip
+              f"std {log['action_std']:.2f}  lr {log['learning_rate']:.1e}  eta {eta:.0f}s", flush=True)  # fmt: skip
+        if self.rate_watch is not None and (note := self.rate_watch.update(log["learning_rate"])):
+            print(f"[{self.layout['stage']}] {note}", flush=True)
         if self.rrd_every and (it + 1) % self.rrd_every == 0:
             self._log_rollout(it + 1)
         if self.progress_file:
@@ -208,6 +229,7 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     runner.progress_file = Path(run_dir) / "progress.jsonl" if run_dir else None
     runner.rrd_every, runner.rrd_seconds = (rrd_every if run_dir else 0), rrd_seconds
     runner.layout = ck.layout(a.stage, a.mode, a.history_len, env.observation_dims, 29)
+    runner.rate_watch = RateFloorWatch() if cfg["algorithm"].get("schedule") == "adaptive" else None
     runner.episode_book = DeferredEpisodeBook(runner.logger, cfg["num_steps_per_env"])
     runner.logger.process_env_step = runner.episode_book.process_env_step
     original = runner.logger.log
