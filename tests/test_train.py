@@ -62,7 +62,7 @@ def test_fixed_learning_rate_is_kept_and_logged(chain, tmp_path):
 
 def test_rate_floor_watch_warns_once_per_stay_at_the_floor():
     """A KL-adaptive rate that sits at rsl-rl's 1e-5 floor means PPO barely updates (the CPU teacher continuations
-    stayed there for all of their 500 iterations): the watch says so on the patience-th iteration in a row, once per
+    stayed there for all of their 186-569 iterations): the watch says so on the patience-th iteration in a row, once per
     stay, and counts again after the rate has left the floor."""
     from cola_warp.train.runner import RateFloorWatch
 

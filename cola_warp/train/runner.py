@@ -26,7 +26,8 @@ ADAPTIVE_FLOOR = 1e-5
 
 class RateFloorWatch:
     """Notices when PPO's KL-adaptive rate sits at its floor: every update then overshoots twice the desired KL, so
-    the policy hardly moves (a low-noise policy resumed on a few CPU worlds stayed there for 500 iterations)."""
+    the policy hardly moves (low-noise teachers resumed on 64 CPU worlds stayed there for all of their 186-569
+    iterations)."""
 
     def __init__(self, patience: int = 50, floor: float = ADAPTIVE_FLOOR) -> None:
         self.patience, self.floor, self.iterations = patience, floor, 0
