@@ -301,6 +301,51 @@ def test_resume_with_other_history_names_the_mismatch(chain, tmp_path, capsys):
     assert "history" in capsys.readouterr().err
 
 
+def test_teacher_reads_critic_resumes_unchanged_then_trains_exports_and_distils(chain, tmp_path, capsys):
+    """--teacher-reads-critic resumed from a teacher that did not read the critic group: the new inputs start at
+    zero weight, so the actions are the checkpoint's on the same observations (the critic group nonzero), and those
+    columns' normalizer is the critic's. The run then trains, its export runs in the teacher env, and its student is
+    distilled on the critic group too. Resumed without the flag, its checkpoint is refused by name."""
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+    from cola_warp.viz.policy import load_actor, load_policy
+
+    old, wbc = latest(chain["teacher"]), str(latest(chain["wbc"]))
+    runner, env = build(TrainArgs(stage="teacher", num_envs=4, device="cpu", base=wbc, teacher_reads_critic=True), None)
+    runner.load_resume(str(old))
+    assert "did not read the critic group" in capsys.readouterr().out
+    before = load_actor(old, env, "teacher")
+    with torch.inference_mode():
+        for _ in range(5):
+            env.step(before(env.obs))
+    assert env.obs["critic"].abs().max() > 0
+    actor = runner.alg.get_policy().eval()
+    with torch.no_grad():
+        torch.testing.assert_close(actor(env.obs), before(env.obs))
+    width = env.observation_dims["critic"]
+    weights, saved = actor.state_dict(), torch.load(old, weights_only=False)
+    assert weights["mlp.0.weight"].shape[1] == saved["actor_state_dict"]["mlp.0.weight"].shape[1] + width
+    assert weights["mlp.0.weight"][:, -width:].abs().max() == 0
+    torch.testing.assert_close(weights["obs_normalizer._mean"][:, -width:],
+                               saved["critic_state_dict"]["obs_normalizer._mean"][:, -width:])  # fmt: skip
+
+    teacher, student = tmp_path / "teacher", tmp_path / "student"
+    args = [*COMMON, "--max-iterations", "3", "--base", wbc, "--run-dir", str(teacher), "--resume", str(old)]
+    assert main(["teacher", *args, "--teacher-reads-critic"]) == 0
+    ckpt = torch.load(latest(teacher), weights_only=False)
+    assert ckpt["infos"]["actor_obs_groups"] == ["policy", "privileged", "critic"] and ckpt["iter"] == 2
+    assert main(["export", str(latest(teacher)), "--out", str(tmp_path), "--name", "t"]) == 0
+    policy, _ = load_policy(tmp_path / "t.onnx", env, "teacher")
+    assert tuple(policy(env.obs).shape) == (4, 29)
+    assert main(["student", *COMMON, "--run-dir", str(student), "--base", str(latest(teacher))]) == 0
+    config = json.loads((student / "config.json").read_text())
+    assert config["runner"]["obs_groups"]["teacher"] == ["teacher_policy", "teacher_privileged", "critic"]
+
+    again = [*COMMON, "--max-iterations", "4", "--base", wbc, "--run-dir", str(tmp_path / "again")]
+    assert main(["teacher", *again, "--resume", str(latest(teacher))]) == 2
+    assert "pass --teacher-reads-critic" in capsys.readouterr().err
+
+
 def test_export_includes_the_residual_base(chain, tmp_path):
     from cola_warp.train.runner import build
     from cola_warp.train.stages import TrainArgs
@@ -565,6 +610,7 @@ def _bad_cases():
         ("train", ["teacher"]),  # no --base
         ("train", ["teacher", "--base", "{teacher}"]),  # wrong stage
         ("train", ["student", "--base", "{wbc}"]),  # wrong stage
+        ("train", ["teacher", "--base", "{wbc}", "--baseline", "vanilla_mlp", "--teacher-reads-critic"]),
         ("train", ["wbc", "--resume", "{teacher}"]),  # wrong stage
         ("train", ["wbc", "--resume", "{wbc}", "--max-iterations", "1"]),  # already past the total
         ("train", ["replay", "--onnx", "{text}"]),

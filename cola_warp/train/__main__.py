@@ -60,6 +60,10 @@ def _parser() -> argparse.ArgumentParser:
                        help="PPO: ceiling of every joint's action std")  # fmt: skip
         s.add_argument("--reward", type=_reward, action="append", default=[], metavar="NAME=WEIGHT",
                        help="PPO: replace a reward term's weight (repeatable; RewardWeights names)")  # fmt: skip
+        if stage == "teacher":
+            s.add_argument("--teacher-reads-critic", action="store_true",
+                           help="the teacher also reads the critic group (the human's force among it); a resume "
+                                "from a teacher without it starts those inputs at zero weight")  # fmt: skip
         s.add_argument("--learning-rate", type=float, default=1e-3, help="PPO's initial (or fixed) rate")
         s.add_argument(
             "--lr-schedule",
@@ -118,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
                       learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
                       max_seconds=args.max_seconds, reset_action_std=args.reset_action_std,
                       max_action_std=args.max_action_std, student_init=args.student_init,
-                      rewards=tuple(args.reward))  # fmt: skip
+                      rewards=tuple(args.reward),
+                      teacher_reads_critic=getattr(args, "teacher_reads_critic", False))  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)
         final = train(a, run_dir, resume=args.resume, rrd_every=args.rrd_every, rrd_seconds=args.rrd_seconds)

@@ -47,6 +47,21 @@ TEACHER_KEY = "teacher_state_dict"
 there at build, so the slim form leaves it out and keeps its fingerprint."""
 
 
+def widen_actor_inputs(ckpt: dict, width: int) -> None:
+    """Appends the critic group's `width` columns to a teacher's actor inputs, in place: zero weights in the first
+    layer, and those columns' normalizer statistics taken from the critic's (whose observation groups end with it).
+    The optimizer moments, of the narrower layer, are dropped: Adam restarts as on a slim resume."""
+    actor, critic = ckpt["actor_state_dict"], ckpt["critic_state_dict"]
+    first = actor["mlp.0.weight"]
+    actor["mlp.0.weight"] = torch.cat([first, first.new_zeros(first.shape[0], width)], dim=1)
+    for stat in ("_mean", "_var", "_std"):
+        key = f"obs_normalizer.{stat}"
+        actor[key] = torch.cat([actor[key], critic[key][:, -width:]], dim=1)
+    ckpt["infos"]["actor_obs_groups"] = [*ckpt["infos"]["actor_obs_groups"], "critic"]
+    for key in OPTIMIZER_KEYS:
+        ckpt.pop(key, None)
+
+
 def fingerprint(state: dict[str, torch.Tensor]) -> str:
     """16 hex digits of a SHA-256 over a state dict's names, shapes, dtypes and values (sorted by name)."""
     digest = hashlib.sha256()

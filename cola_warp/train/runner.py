@@ -72,6 +72,7 @@ class _Checkpointing:
     def load_resume(self, path: str) -> None:
         ckpt = ck.read(path, map_location=self.device)
         ck.check_layout(ckpt, self.layout, path)
+        self._widen_for_critic(ckpt, path)
         parts = ck.resume_parts(ckpt)
         if parts is not None:
             print(f"[{self.layout['stage']}] {path} holds no optimizer moments: Adam restarts from zero", flush=True)
@@ -91,6 +92,18 @@ class _Checkpointing:
             print(f"[{self.layout['stage']}] {path} was saved with {len(env_rng)} worlds, this run has "
                   f"{env.num_envs}: the worlds' random streams start from this run's seed", flush=True)  # fmt: skip
         self._restore_terrain_levels(ckpt["infos"].get("terrain_levels"), path)
+
+    def _widen_for_critic(self, ckpt: dict, path: str) -> None:
+        """A teacher that did not read the critic group, resumed by one that does: the new inputs start at zero
+        weight (the actions are the checkpoint's) and at the critic's own normalizer statistics of that group."""
+        old, new = ckpt["infos"].get("actor_obs_groups"), self.cfg["obs_groups"].get("actor")
+        if self.layout["stage"] != "teacher" or old is None or list(old) == list(new):
+            return
+        if list(old) + ["critic"] != list(new):
+            hint = " (pass --teacher-reads-critic)" if list(new) + ["critic"] == list(old) else ""
+            raise ValueError(f"{path}'s actor reads {list(old)}, this run's reads {list(new)}{hint}")
+        ck.widen_actor_inputs(ckpt, self.layout["obs_dims"]["critic"])
+        print(f"[teacher] {path} did not read the critic group: its inputs start at zero weight", flush=True)
 
     def _restore_terrain_levels(self, saved: np.ndarray | None, path: str) -> None:
         """The curriculum goes on where it was: each world back on its saved level (a run of another size draws
@@ -212,7 +225,8 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
         base = ck.read(a.base)
         ck.check_layout(base, {}, a.base, stage_from="teacher")
         teacher_hist = base["infos"]["layout"]["history"]
-        a = replace(a, teacher_model=base["infos"]["actor_cfg"]["class_name"])
+        a = replace(a, teacher_model=base["infos"]["actor_cfg"]["class_name"],
+                    teacher_reads_critic="critic" in base["infos"]["actor_obs_groups"])  # fmt: skip
     elif a.stage == "teacher":
         ck.check_layout(ck.read(a.base), {}, a.base, stage_from="wbc")
     residual = a.stage == "teacher" and a.baseline == "none"

@@ -67,6 +67,11 @@ class TrainArgs:
     sampled action acts the same, so no return tells the entropy bonus to stop: uncapped (and with targets then
     clamped to the joint ranges), the ankle rolls' std grew to 7, and those stage-1 policies fell with their mean
     actions (what evaluation runs) while living with their noise."""
+    teacher_reads_critic: bool = False
+    """Teacher: its actor also reads the critic group (base velocity and height, the human's horizontal force on the
+    object, foot contacts and air times), privileged like the object state. A resume from a teacher that did not
+    read it starts those inputs at zero weight, so the policy goes on unchanged. Student: set by `build` from the
+    teacher's checkpoint (the teacher is distilled on what it reads)."""
     rewards: tuple[tuple[str, float], ...] = ()
     """(term, weight) pairs that replace the stage's reward weights (`RewardWeights` names), e.g.
     (("action_rate", -0.1),); recorded in the run's config.json. A resumed run takes this run's, not the old one's."""
@@ -101,6 +106,9 @@ class TrainArgs:
             raise ValueError(f"baseline {self.baseline!r} belongs to the {stage_of[self.baseline]} stage")
         if self.student_init not in STUDENT_INITS:
             raise ValueError(f"unknown student-init {self.student_init!r}; choose one of {list(STUDENT_INITS)}")
+        if self.teacher_reads_critic and (self.stage == "wbc" or self.baseline == "vanilla_mlp"):
+            who = "stage 1" if self.stage == "wbc" else "the vanilla MLP, which reads proprioception alone,"
+            raise ValueError(f"teacher-reads-critic is for the privileged teacher; {who} has no such input")
         self._check_rewards()
         if self.stage != "wbc" and not self.base:
             prev = "a WBC" if self.stage == "teacher" else "a teacher"
@@ -175,7 +183,7 @@ def runner_config(a: TrainArgs) -> dict:
             actor = mlp_actor | {"class_name": f"cola_warp.train.models.{model}", "base_checkpoint": a.base,
                                  "base_hidden_dims": HIDDEN}  # fmt: skip
             actor["distribution_cfg"] = actor["distribution_cfg"] | {"init_std": 0.3}
-            actor_groups = ["policy", "privileged"]
+            actor_groups = ["policy", "privileged"] + (["critic"] if a.teacher_reads_critic else [])
             critic = critic | {"class_name": "cola_warp.train.models.ResidualCriticModel", "base_checkpoint": a.base,
                                "base_hidden_dims": HIDDEN}  # fmt: skip
         cfg.update(algorithm=ppo, actor=actor, critic=critic,
@@ -186,9 +194,10 @@ def runner_config(a: TrainArgs) -> dict:
         if a.baseline == "transformer":
             student["class_name"] = "cola_warp.train.models.TransformerStudentModel"
         teacher = mlp_actor | {"class_name": a.teacher_class, "base_hidden_dims": HIDDEN}  # fmt: skip
+        teacher_groups = ["teacher_policy", "teacher_privileged"] + (["critic"] if a.teacher_reads_critic else [])
         cfg.update(algorithm={"class_name": "rsl_rl.algorithms.Distillation", "num_learning_epochs": 2,
                               "learning_rate": a.learning_rate, "gradient_length": 24, "max_grad_norm": 1.0,
                               "loss_type": "mse"},
                    student=student, teacher=teacher,
-                   obs_groups={"student": ["policy"], "teacher": ["teacher_policy", "teacher_privileged"]})  # fmt: skip
+                   obs_groups={"student": ["policy"], "teacher": teacher_groups})  # fmt: skip
     return cfg

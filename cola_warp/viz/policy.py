@@ -19,7 +19,13 @@ POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
 `<stage>.json` (`python -m cola_warp.train export CKPT --out cola_warp/policies --name <stage>`)."""
 OBS_GROUPS: dict[str, tuple[tuple[str, ...], ...]] = {
     "wbc": (("policy",),),
-    "teacher": (("policy", "privileged"), ("privileged", "policy"), ("policy",), ("privileged",)),
+    "teacher": (
+        ("policy", "privileged"),
+        ("policy", "privileged", "critic"),
+        ("privileged", "policy"),
+        ("policy",),
+        ("privileged",),
+    ),
     "student": (("policy",), ("policy", "privileged")),
 }
 """Per stage, the observation groups an actor may read, in order of preference (matched on input width)."""
