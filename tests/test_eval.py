@@ -50,25 +50,35 @@ def test_carry_eval_reads_how_long_each_world_lived():
     assert result["dropped"] == pytest.approx(reason[:, 1].mean())
 
 
-def test_human_lag_is_the_humans_shortfall_from_the_velocity_it_means():
+def test_human_lag_and_intent_made_are_the_humans_shortfall_from_the_velocity_it_means():
     """Human lag is the mean over alive steps of |applied velocity - the human's velocity| (horizontal), here from
     the support body's free joint in MJWarp's qvel and the sampled applied velocity, stepping the same env by hand;
-    behind a limp robot the human falls short of what it means to walk."""
+    behind a limp robot the human falls short of what it means to walk. Intent made is, over the alive steps where
+    the human means at least 0.2 m/s, its speed along the intended direction summed over the intended speed."""
     case = carry.Scenario("box", "follower", "flat", "nominal")
     first = carry.carry_env(case, "student", 4, "cpu", 3, 10)
     result = carry.rollout_metrics(first, zero_policy(first), 2.0)
     env = carry.carry_env(case, "student", 4, "cpu", 3, 10)
     env.reset()
     lags, alive, a = [], np.ones(4, dtype=bool), env.support_qvel
+    made = meant = 0.0
     for _ in range(int(round(2.0 / env.dt))):
         _, _, done, _ = env.step(torch.zeros(4, 29))
         done = done.numpy().astype(bool)
         alive &= ~(done & ~env.t_truncated.numpy().astype(bool))
-        lag = np.linalg.norm(env.t_applied[:, :2].numpy() - env.world.qvel.numpy()[:, a : a + 2], axis=1)
+        intent, v_human = env.t_applied[:, :2].numpy(), env.world.qvel.numpy()[:, a : a + 2]
+        lag = np.linalg.norm(intent - v_human, axis=1)
         lags += list(lag[alive & ~done])
+        speed = np.linalg.norm(intent, axis=1)
+        walking = alive & ~done & (speed >= 0.2)
+        made += float(((v_human * intent).sum(1) / np.maximum(speed, 1e-6))[walking].sum())
+        meant += float(speed[walking].sum())
     assert len(lags) > 0 and np.mean(lags) > 0.02
     assert result["human_lag"] == pytest.approx(np.mean(lags), rel=1e-4)
     assert result["human_lag"] != pytest.approx(result["lin_vel_err"], rel=0.05)
+    assert meant > 0, "the human never meant to walk in this rollout"
+    assert result["intent_made"] == pytest.approx(made / meant, rel=1e-3, abs=1e-4)
+    assert result["intent_made"] < 0.9  # a limp robot holds the human back
 
 
 @pytest.mark.parametrize("obj", list(carry.OBJECTS))

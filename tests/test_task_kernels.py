@@ -16,7 +16,7 @@ from cola_warp.kernels import rewards as K_rew
 from cola_warp.kernels import state as K_state
 from cola_warp.kernels import support as K_sup
 from cola_warp.kernels import terminations as K_term
-from cola_warp.tasks.config import RewardWeights
+from cola_warp.tasks.config import CARRY_ONLY, RewardWeights
 
 DEV = "cpu"
 RNG = np.random.default_rng(1)
@@ -357,9 +357,11 @@ def test_compute_rewards():
         val["knees_too_near"], val["knees_too_far"] = np.maximum(0.18 - knees, 0), np.maximum(knees - 0.4, 0)
         val["feet_yaw"] = np.maximum(np.abs(r["foot_forward_b"][..., 1]) - 0.2, 0).sum(1)
         val["termination"] = term.astype(float)
-        for name in ("obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height", "support_force"):
+        for name in CARRY_ONLY:
             val[name] = np.zeros(n)
         if has_object:
+            val["robot_lin_vel"] = np.exp(-((v[:, :2] - applied[:, :2]) ** 2).sum(1) / 0.25)
+            val["robot_yaw_vel"] = np.exp(-((r["ang_vel"][:, 2] - applied[:, 2]) ** 2) / 0.25)
             cv = c["com_vel"]
             val["obj_lin_vel"] = np.exp(-np.linalg.norm(cv[:, :2] - applied[:, :2], axis=1))
             val["obj_yaw_vel"] = np.exp(-np.abs(c["ang_vel"][:, 2] - applied[:, 2]))

@@ -5,7 +5,10 @@ Height Err. |h_human end - h_robot end|, Avg E.F. |F_support-object| (horizontal
 mean and spread (standard deviation) over seeds. Beside the paper's four, Human lag |v_applied - v_human|
 (horizontal): how far the human falls short of the velocity it means to walk at. Lin. Vel. is relative to the
 human's actual motion, so a robot that stands its ground and holds the human back reads well there; here it does
-not. Also the share of worlds whose episode ended in a fall or a dropped object, and the seconds a world lived
+not. And Intent made: over the steps where the human means to walk (|v_applied| >= 0.2 m/s), the human's speed
+along the way it means to go as a share of the speed it means (sum of v_human . u_applied over sum of
+|v_applied|): 1 when the pair goes where and as fast as the human means, 0 when the robot holds it in place.
+Also the share of worlds whose episode ended in a fall or a dropped object, and the seconds a world lived
 (the rollout's length for one that never failed): the per-step means cover only the steps before a failure, so a
 policy that fails early is read beside how long it lived.
 Physics nominal (no domain randomization), object length nominal.
@@ -23,7 +26,10 @@ from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_confi
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
 
-METRICS = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force", "human_lag", "fell", "dropped", "lived_s")
+METRICS = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force", "human_lag", "intent_made", "fell",
+           "dropped", "lived_s")  # fmt: skip
+WALKING_INTENT = 0.2
+"""|v_applied| (m/s) from which a step counts towards Intent made: the human means to walk."""
 MASSES = {"nominal": (1.0, 1.0), "heavy": (1.5, 1.5)}
 """Object mass factors: the training range's centre, and half again heavier than its default (outside every
 object's training range)."""
@@ -75,6 +81,7 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
     fell = torch.zeros_like(alive)
     dropped = torch.zeros_like(alive)
     sums, count = torch.zeros(5, device=dev), torch.zeros((), device=dev)
+    made, meant = torch.zeros((), device=dev), torch.zeros((), device=dev)
     lived = torch.zeros(env.num_envs, device=dev)
     for _ in range(steps):
         obs, _, done, _ = env.step(policy(obs))
@@ -92,7 +99,13 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
         live = alive & ~done.bool()
         sums += (errs * live).sum(dim=1)
         count += live.sum()
+        intent = env.t_applied[:, :2]
+        speed = intent.norm(dim=1)
+        walking = live & (speed >= WALKING_INTENT)
+        made += ((sv[:, :2] * intent).sum(dim=1) / speed.clamp(min=1e-6) * walking).sum()
+        meant += (speed * walking).sum()
     means = (sums / count.clamp(min=1)).tolist()
+    means.append(float(made / meant) if meant > 0 else float("nan"))
     per_world = [float(fell.float().mean()), float(dropped.float().mean()), float(lived.mean()) * env.dt]
     return dict(zip(METRICS, [*means, *per_world], strict=True))
 
@@ -113,25 +126,31 @@ def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, 
                 env = carry_env(case, stage[name], num_envs, device, seed, (history or {}).get(name))
                 runs[case.name].append(rollout_metrics(env, load(env), seconds))
         per_case = {case: {m: _spread([r[m] for r in rs]) for m in METRICS} for case, rs in runs.items()}
-        per_seed = {m: [np.mean([rs[i][m] for rs in runs.values()]) for i in range(len(seeds))] for m in METRICS}
+        per_seed = {m: [_spread([rs[i][m] for rs in runs.values()])[0] for i in range(len(seeds))] for m in METRICS}
         out[name] = {"scenarios": per_case, "overall": {m: _spread(v) for m, v in per_seed.items()}}
     return out
 
 
 def _spread(values: list[float]) -> tuple[float, float]:
-    return float(np.mean(values)), float(np.std(values))
+    """Mean and standard deviation over the values that are defined (Intent made is not where the human never
+    meant to walk); NaN if none is."""
+    defined = [v for v in values if np.isfinite(v)]
+    if not defined:
+        return float("nan"), float("nan")
+    return float(np.mean(defined)), float(np.std(defined))
 
 
 def markdown(results: dict[str, dict], by_scenario: bool = False) -> str:
     """The paper's table: one row per policy (means over scenarios ± the spread over seeds), optionally per scenario."""
     head = (
         "| policy | Lin. Vel. (m/s) | Ang. Vel. (rad/s) | Height Err. (m) | Avg E.F. (N) | Human lag (m/s) "
-        "| fell | dropped | lived (s) |"
+        "| Intent made | fell | dropped | lived (s) |"
     )
-    lines = [head, "|" + "---|" * 9]
+    lines = [head, "|" + "---|" * 10]
 
     def row(label: str, r: dict) -> str:
-        cells = [f"{r[m][0]:.2f} ± {r[m][1]:.2f}" if m in ("interaction_force", "lived_s")
+        cells = ["–" if not np.isfinite(r[m][0])
+                 else f"{r[m][0]:.2f} ± {r[m][1]:.2f}" if m in ("interaction_force", "intent_made", "lived_s")
                  else f"{r[m][0]:.3f} ± {r[m][1]:.3f}" for m in METRICS]  # fmt: skip
         return f"| {label} | " + " | ".join(cells) + " |"
 

@@ -137,6 +137,14 @@ class RewardWeights:
     """exp(-(|v|^2 + |w|^2 + mean(qdot^2) + mean(da^2)) / 0.25) while the velocity command is zero (WBC)."""
     termination: float = -200.0
     """1 on the step an episode ends by failure (not by time-out)."""
+    robot_lin_vel: float = 2.0
+    """Carry: exp(-|v_pelvis,xy - v_applied|^2 / 0.25), world: the robot's own velocity against the one the human
+    means to walk at (the release's carry-stage track_lin_vel_xy_yaw_frame_exp_world, 2.0, std 0.5; the paper adds
+    its carry table to the WBC's tracking terms). Without it a leader that stands still lost only the object term's
+    1 - e^-|v| and stood while the human pushed."""
+    robot_yaw_vel: float = 0.5
+    """Carry: exp(-(w_z - w_applied)^2 / 0.25): the robot's yaw rate against the human's intended one (the
+    release's carry-stage track_ang_vel_z_exp, 0.5)."""
     obj_lin_vel: float = 1.0
     """Carry: exp(-|v_com,xy - v_applied|): the object's centre of mass against the human's velocity (world)."""
     obj_yaw_vel: float = 1.0
@@ -160,8 +168,9 @@ class RewardWeights:
 
 WBC_ONLY = ("track_lin_vel", "track_ang_vel", "track_lin_vel_fine", "height_error", "height_tracking", "ee_position",
             "ee_orientation", "stand_still")  # fmt: skip
-"""Terms that track the WBC's own command: off in the carry env, whose tracking terms are the object's."""
-CARRY_ONLY = ("obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height", "support_force")
+"""Terms that track the WBC's own command: off in the carry env, whose tracking terms track the human's intent."""
+CARRY_ONLY = ("robot_lin_vel", "robot_yaw_vel", "obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height",
+              "support_force")  # fmt: skip
 
 
 @dataclass(frozen=True)
