@@ -63,7 +63,8 @@ class RewardWeights:
     above linear, joint deviation without the leg pitch chain, positive air time, a termination penalty, the ankles'
     extra action-rate and limit penalties. Not modelled: the release's foot contact-force terms (feet_force,
     feet_stumble) and undesired_contacts (a body other than the feet touching the ground ends the episode here);
-    feet_height is the release's carry-stage term, used in stage 1 too. The carry terms are the paper's table.
+    feet_height is the release's carry-stage term, used in stage 1 too. The carry terms are the paper's table
+    plus the release's carry-stage robot velocity tracking (robot_lin_vel, robot_yaw_vel).
     The kernel's slot of every term is generated from this order."""
 
     track_lin_vel: float = 1.8
@@ -144,7 +145,7 @@ class RewardWeights:
     1 - e^-|v| and stood while the human pushed."""
     robot_yaw_vel: float = 0.5
     """Carry: exp(-(w_z - w_applied)^2 / 0.25): the robot's yaw rate against the human's intended one (the
-    release's carry-stage track_ang_vel_z_exp, 0.5)."""
+    release's carry-stage yaw-rate tracking, 0.5, std 0.5)."""
     obj_lin_vel: float = 1.0
     """Carry: exp(-|v_com,xy - v_applied|): the object's centre of mass against the human's velocity (world)."""
     obj_yaw_vel: float = 1.0
