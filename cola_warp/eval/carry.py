@@ -90,19 +90,18 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
         fell |= ended & (env.t_failures[:, 0] == 1)
         dropped |= ended & (env.t_failures[:, 1] == 1)
         alive &= ~ended
-        v, sv = env.t_robot_lin_vel, env.t_carry_support_vel
-        errs = torch.stack([(v[:, :2] - sv[:, :2]).norm(dim=1),
+        v, sv, intent = env.t_robot_lin_vel[:, :2], env.t_carry_support_vel[:, :2], env.t_applied[:, :2]
+        errs = torch.stack([(v - sv).norm(dim=1),
                             (env.t_robot_ang_vel[:, 2] - env.t_carry_support_yaw_rate).abs(),
                             (env.t_carry_human_end[:, 2] - env.t_carry_robot_end[:, 2]).abs(),
                             env.t_carry_force[:, :2].norm(dim=1),
-                            (env.t_applied[:, :2] - sv[:, :2]).norm(dim=1)])  # fmt: skip
+                            (intent - sv).norm(dim=1)])  # fmt: skip
         live = alive & ~done.bool()
         sums += (errs * live).sum(dim=1)
         count += live.sum()
-        intent = env.t_applied[:, :2]
         speed = intent.norm(dim=1)
         walking = live & (speed >= WALKING_INTENT)
-        made += ((sv[:, :2] * intent).sum(dim=1) / speed.clamp(min=1e-6) * walking).sum()
+        made += ((sv * intent).sum(dim=1) / speed.clamp(min=1e-6) * walking).sum()
         meant += (speed * walking).sum()
     means = (sums / count.clamp(min=1)).tolist()
     means.append(float(made / meant) if meant > 0 else float("nan"))
