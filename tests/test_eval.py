@@ -327,8 +327,9 @@ def test_curves_keep_each_runs_colour_in_every_panel(tmp_path, monkeypatch):
 def test_gait_probe_reads_a_lifted_leg_and_a_held_velocity():
     """The probe's env only ever commands its fixed command. A robot whose left hip pitches -0.8 rad and knee bends
     1.2 rad stands on its right foot for the first 0.4 s (before it tips): single stance on every counted step and
-    the left foot's lowest point over 2 cm off the floor; held still it neither lifts a foot nor moves; held moving
-    forward at 0.3 m/s it reads 0.3 m/s."""
+    the left foot's lowest point over 2 cm off the floor; set down again after 0.16 s, that foot lands once in the
+    0.5 s counted (one touchdown per world in 0.5 s: a cadence of 2 steps/s); held still it neither lifts a foot,
+    lands one nor moves; held moving forward at 0.3 m/s it reads 0.3 m/s."""
     env = wbc_env(2, "cpu", seed=0, commands=probe_commands((0.6, 0.0, 0.0)))
     lift = torch.zeros(2, 29)
     for joint, delta in (("left_hip_pitch_joint", -0.8), ("left_knee_joint", 1.2)):
@@ -338,9 +339,12 @@ def test_gait_probe_reads_a_lifted_leg_and_a_held_velocity():
     assert torch.allclose(env.t_goal, torch.tensor([0.6, 0.0, 0.0, PROBE_HEIGHT]).expand(2, 4))
     assert r.single_stance == 1.0 and 0.02 < r.foot_lift < 0.25 and r.falls == 0
     held = gait_probe(env, Holder(env), seconds=1.0, settle=0.2)
-    assert held.single_stance == 0.0 and held.foot_lift < 0.005 and abs(held.vx) < 0.02
+    assert held.single_stance == 0.0 and held.foot_lift < 0.005 and abs(held.vx) < 0.02 and held.cadence == 0.0
     moving = Holder(env, go=lambda: True, speed=0.3)
     assert gait_probe(env, moving, seconds=1.0, settle=0.2).vx == pytest.approx(0.3, abs=0.01)
+    steps = iter(range(10**6))
+    one_step = gait_probe(env, lambda obs: lift if next(steps) < 8 else 0.0 * lift, seconds=0.6, settle=0.1)
+    assert one_step.cadence == pytest.approx(2.0) and one_step.falls == 0
 
 
 def test_wbc_cli_probe_writes_every_fixed_command(tmp_path, capsys):

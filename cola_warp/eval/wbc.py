@@ -78,6 +78,9 @@ class GaitProbe:
     """Share of alive world-steps with exactly one foot in contact."""
     foot_lift: float
     """Highest any foot's lowest collider point rose above the ground, m."""
+    cadence: float
+    """Touchdowns (either foot coming into contact) per second of alive world-time: a person walks at about 2;
+    a rapid tapping gait reads high, and its rhythm comes back as yaw-rate chatter in the carry."""
     falls: int
     """Worlds whose episode ended in a failure."""
 
@@ -97,12 +100,16 @@ def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float
     obs = env.reset()
     alive = torch.ones(env.num_envs, dtype=torch.bool, device=env.torch_device)
     vel = torch.zeros(3, device=env.torch_device)
-    live_steps, single, lift = 0, 0, 0.0
+    live_steps, single, lift, touchdowns = 0, 0, 0.0, 0
+    contact = env.t_robot_foot_contact.clone()
     for i in range(steps):
         obs, _, done, _ = env.step(policy(obs))
         alive &= ~(done.bool() & ~env.t_truncated.bool())
+        landed = (env.t_robot_foot_contact != 0) & (contact == 0)
+        contact = env.t_robot_foot_contact.clone()
         if i < first:
             continue
+        touchdowns += int((landed & alive[:, None]).sum())
         head = torch.cat([heading_velocity(env), env.t_robot_ang_vel[:, 2:3]], dim=1)
         vel += head[alive].sum(dim=0)
         live_steps += int(alive.sum())
@@ -111,7 +118,7 @@ def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float
             lift = max(lift, float(env.t_robot_foot_clearance[alive].max()))
     mean = (vel / max(live_steps, 1)).tolist()
     return GaitProbe(*mean, single_stance=single / max(live_steps, 1), foot_lift=lift,
-                     falls=int((~alive).sum()))  # fmt: skip
+                     cadence=touchdowns / max(live_steps * env.dt, 1e-9), falls=int((~alive).sum()))  # fmt: skip
 
 
 @torch.inference_mode()
