@@ -81,6 +81,48 @@ def test_human_lag_and_intent_made_are_the_humans_shortfall_from_the_velocity_it
     assert result["intent_made"] < 0.9  # a limp robot holds the human back
 
 
+def _world_yaw_rate(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    """z of a free joint's angular velocity in the world: MuJoCo keeps it in the body frame, rotate it by the
+    joint's quaternion (w, x, y, z)."""
+    w, x, y, z = qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6]
+    third_row = np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=1)
+    return (third_row * qvel[:, 3:6]).sum(axis=1)
+
+
+def test_slow_ang_vel_error_averages_both_yaw_rates_over_half_a_second():
+    """Ang. Vel. over 0.5 s is the mean, over the steps that close a 25-step window a world lived through, of
+    |mean over the window of (w_robot - w_human)|, here from both free joints' qpos and qvel in MJWarp's state (the
+    angular velocity rotated out of the body frame by hand), stepping the same env by hand; averaging first reads
+    less than Ang. Vel., which the same steps give (to 0.5 %) as the mean of |w_robot - w_human|."""
+    case = carry.Scenario("box", "follower", "flat", "nominal")
+    first = carry.carry_env(case, "student", 4, "cpu", 3, 10)
+    result = carry.rollout_metrics(first, zero_policy(first), 2.0)
+    env = carry.carry_env(case, "student", 4, "cpu", 3, 10)
+    env.reset()
+    gaps, lives, alive = [], [], np.ones(4, dtype=bool)
+    sq, sv = env.support_qpos, env.support_qvel
+    for _ in range(int(round(2.0 / env.dt))):
+        _, _, done, _ = env.step(torch.zeros(4, 29))
+        done = done.numpy().astype(bool)
+        alive &= ~(done & ~env.t_truncated.numpy().astype(bool))
+        qpos, qvel = env.world.qpos.numpy(), env.world.qvel.numpy()
+        gaps.append(
+            _world_yaw_rate(qpos[:, :7], qvel[:, :6]) - _world_yaw_rate(qpos[:, sq : sq + 7], qvel[:, sv : sv + 6])
+        )
+        lives.append(alive & ~done)
+    gaps, lives = np.array(gaps), np.array(lives)
+    slow = [
+        abs(gaps[t - 24 : t + 1, w].mean())
+        for t in range(24, len(gaps))
+        for w in range(4)
+        if lives[t - 24 : t + 1, w].all()
+    ]
+    assert len(slow) > 40, "too few full windows: the limp robots fell too soon"
+    assert result["ang_vel_err_slow"] == pytest.approx(np.mean(slow), rel=1e-3)
+    assert result["ang_vel_err"] == pytest.approx(np.abs(gaps)[lives].mean(), rel=5e-3)
+    assert result["ang_vel_err_slow"] < result["ang_vel_err"]
+
+
 @pytest.mark.parametrize("obj", list(carry.OBJECTS))
 def test_slope_scenario_starts_the_human_on_the_ramp_and_the_robot_below_it(obj):
     """At reset in the carry eval's slope scenario the ground under the human's hands (the support body) is the

@@ -8,6 +8,9 @@ human's actual motion, so a robot that stands its ground and holds the human bac
 not. And Intent made: over the steps where the human means to walk (|v_applied| >= 0.2 m/s), the human's speed
 along the way it means to go as a share of the speed it means (sum of v_human . u_applied over sum of
 |v_applied|): 1 when the pair goes where and as fast as the human means, 0 when the robot holds it in place.
+And Ang. Vel. over 0.5 s: |mean w_robot - mean w_human| over the trailing 0.5 s, on the steps that close a window
+a world lived through: a rapid gait's yaw-rate chatter (a 5 Hz tapping turns the pelvis back and forth two and a
+half times a window) leaves it, a turn the robot does not follow stays; its gap to Ang. Vel. is the chatter's share.
 Also the share of worlds whose episode ended in a fall or a dropped object, and the seconds a world lived
 (the rollout's length for one that never failed): the per-step means cover only the steps before a failure, so a
 policy that fails early is read beside how long it lived.
@@ -26,10 +29,12 @@ from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_confi
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
 
-METRICS = ("lin_vel_err", "ang_vel_err", "height_err", "interaction_force", "human_lag", "intent_made", "fell",
-           "dropped", "lived_s")  # fmt: skip
+METRICS = ("lin_vel_err", "ang_vel_err", "ang_vel_err_slow", "height_err", "interaction_force", "human_lag",
+           "intent_made", "fell", "dropped", "lived_s")  # fmt: skip
 WALKING_INTENT = 0.2
 """|v_applied| (m/s) from which a step counts towards Intent made: the human means to walk."""
+SLOW_WINDOW = 0.5
+"""Seconds over which Ang. Vel. over 0.5 s averages both yaw rates."""
 MASSES = {"nominal": (1.0, 1.0), "heavy": (1.5, 1.5)}
 """Object mass factors: the training range's centre, and half again heavier than its default (outside every
 object's training range)."""
@@ -83,7 +88,11 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
     sums, count = torch.zeros(5, device=dev), torch.zeros((), device=dev)
     made, meant = torch.zeros((), device=dev), torch.zeros((), device=dev)
     lived = torch.zeros(env.num_envs, device=dev)
-    for _ in range(steps):
+    window = max(1, int(round(SLOW_WINDOW / env.dt)))
+    yaw_gap = torch.zeros(window, env.num_envs, device=dev)  # w_robot - w_human, the last `window` steps
+    run = torch.zeros(env.num_envs, dtype=torch.long, device=dev)  # live steps in a row
+    slow_sum, slow_count = torch.zeros((), device=dev), torch.zeros((), device=dev)
+    for i in range(steps):
         obs, _, done, _ = env.step(policy(obs))
         lived += alive  # a world lives the step it fails in
         ended = done.bool() & ~env.t_truncated.bool() & alive
@@ -91,19 +100,25 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
         dropped |= ended & (env.t_failures[:, 1] == 1)
         alive &= ~ended
         v, sv, intent = env.t_robot_lin_vel[:, :2], env.t_carry_support_vel[:, :2], env.t_applied[:, :2]
-        errs = torch.stack([(v - sv).norm(dim=1),
-                            (env.t_robot_ang_vel[:, 2] - env.t_carry_support_yaw_rate).abs(),
+        gap = env.t_robot_ang_vel[:, 2] - env.t_carry_support_yaw_rate
+        errs = torch.stack([(v - sv).norm(dim=1), gap.abs(),
                             (env.t_carry_human_end[:, 2] - env.t_carry_robot_end[:, 2]).abs(),
                             env.t_carry_force[:, :2].norm(dim=1),
                             (intent - sv).norm(dim=1)])  # fmt: skip
         live = alive & ~done.bool()
         sums += (errs * live).sum(dim=1)
         count += live.sum()
+        yaw_gap[i % window] = gap
+        run = torch.where(live, run + 1, 0)
+        closes = run >= window
+        slow_sum += (yaw_gap.mean(dim=0).abs() * closes).sum()
+        slow_count += closes.sum()
         speed = intent.norm(dim=1)
         walking = live & (speed >= WALKING_INTENT)
         made += ((sv * intent).sum(dim=1) / speed.clamp(min=1e-6) * walking).sum()
         meant += (speed * walking).sum()
     means = (sums / count.clamp(min=1)).tolist()
+    means.insert(2, float(slow_sum / slow_count) if slow_count > 0 else float("nan"))
     means.append(float(made / meant) if meant > 0 else float("nan"))
     per_world = [float(fell.float().mean()), float(dropped.float().mean()), float(lived.mean()) * env.dt]
     return dict(zip(METRICS, [*means, *per_world], strict=True))
@@ -142,10 +157,10 @@ def _spread(values: list[float]) -> tuple[float, float]:
 def markdown(results: dict[str, dict], by_scenario: bool = False) -> str:
     """The paper's table: one row per policy (means over scenarios ± the spread over seeds), optionally per scenario."""
     head = (
-        "| policy | Lin. Vel. (m/s) | Ang. Vel. (rad/s) | Height Err. (m) | Avg E.F. (N) | Human lag (m/s) "
-        "| Intent made | fell | dropped | lived (s) |"
+        "| policy | Lin. Vel. (m/s) | Ang. Vel. (rad/s) | Ang. Vel. over 0.5 s | Height Err. (m) | Avg E.F. (N) "
+        "| Human lag (m/s) | Intent made | fell | dropped | lived (s) |"
     )
-    lines = [head, "|" + "---|" * 10]
+    lines = [head, "|" + "---|" * 11]
 
     def row(label: str, r: dict) -> str:
         cells = ["–" if not np.isfinite(r[m][0])
