@@ -14,6 +14,7 @@ from cola_warp.tasks.config import (
     PushConfig,
     RandomizationConfig,
     ResetConfig,
+    RewardWeights,
     TaskConfig,
     TerminationConfig,
     carry_config,
@@ -342,6 +343,37 @@ def test_carry_set_is_yawed_as_a_whole(scenes):
 
 def _zero4():
     return torch.zeros(4, 29)
+
+
+def test_short_swing_charges_each_touchdown_for_the_swing_time_it_lacked():
+    """Ordered to walk: a G1 that lifts its left leg for 8 policy steps and sets it down pays short_swing once, on
+    the step the foot is first back in contact: the weight x dt x (0.4 s - the steps counted out of contact x dt);
+    the one standing on both feet never pays."""
+    from cola_warp.kernels import rewards as K_rew
+
+    rewards = dataclasses.replace(RewardWeights(), short_swing=-1.0)
+    env = ColaEnv(stage_config("wbc", num_envs=2, resets=ResetConfig(joint_noise=0.0), pushes=PushConfig(max_force=0),
+                               randomization=RandomizationConfig.off(), rewards=rewards))  # fmt: skip
+    env.reset()
+    lift = torch.zeros(2, 29)
+    for joint, delta in (("left_hip_pitch_joint", -0.8), ("left_knee_joint", 1.2)):
+        j = env.joint_names.index(joint)
+        lift[1, j] = delta / float(env.action_scale[j])
+    dt, slot = env.dt, K_rew.TERM["short_swing"]
+    paid, steps_up = [], 0
+    for step in range(30):
+        env.t_goal[:] = torch.tensor([0.5, 0.0, 0.0, 0.75])
+        env.step(lift if step < 8 else 0.0 * lift)
+        assert env.t_terms[0, slot].item() == 0.0
+        if env.t_robot_foot_contact[1, 0] == 0:
+            steps_up += 1
+        elif steps_up > 0 and not paid:
+            paid.append((step, env.t_terms[1, slot].item(), steps_up))
+            continue
+        assert env.t_terms[1, slot].item() == 0.0
+    assert len(paid) == 1
+    _, cost, up = paid[0]
+    assert 3 <= up <= 15 and cost == pytest.approx(-1.0 * dt * (0.4 - up * dt), rel=1e-4)
 
 
 def test_stepping_shaping_on_a_lifted_leg():

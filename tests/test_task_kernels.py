@@ -22,8 +22,8 @@ DEV = "cpu"
 RNG = np.random.default_rng(1)
 ROBOT = {"lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "torso_gravity_b": (3,), "height": (),
          "foot_pos": (2, 3), "foot_vel": (2, 3), "foot_contact": (2,), "foot_clearance": (2,), "foot_height": (2,),
-         "air_time": (2,), "contact_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3), "foot_forward_b": (2, 3),
-         "grasp_pos": (2, 3), "grasp_quat": (2, 4)}  # fmt: skip
+         "air_time": (2,), "contact_time": (2,), "landing_air_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3),
+         "foot_forward_b": (2, 3), "grasp_pos": (2, 3), "grasp_quat": (2, 4)}  # fmt: skip
 CARRY = {"robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
          "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)}  # fmt: skip
 
@@ -228,8 +228,11 @@ def test_derive_state():
     # gait timers as Isaac Lab's contact sensor keeps them; a just-reset world starts from zero
     air, on = r0["air_time"].copy(), r0["contact_time"].copy()
     air[1], on[1] = 0.0, 0.0
+    air_before = air.copy()
     np.testing.assert_allclose(robot.air_time.numpy(), np.where(contact, 0.0, air + dt), rtol=1e-6)
     np.testing.assert_allclose(robot.contact_time.numpy(), np.where(contact, on + dt, 0.0), rtol=1e-6)
+    # a foot on the ground ended its swing this step (world 1, just reset, had none)
+    np.testing.assert_allclose(robot.landing_air_time.numpy(), np.where(contact, air_before, 0.0), rtol=1e-6)
     reached = np.where(contact, 0, r0["swing_reached"])
     reached[1] = 0
     reached[2, 1] = 1  # lifted to within the tolerance of the swing height
@@ -277,9 +280,11 @@ def test_compute_rewards():
     qvel, qacc, tau = rand(n, 6 + j), rand(n, 6 + j) * 10, rand(n, j) * 20
     contact = RNG.integers(0, 2, (n, 2))
     contact[2] = [1, 0]  # world 2: single stance under a turn-only command, which earns air time (the release's gate)
+    landing = rand(n, 2, lo=-0.3, hi=0.6)  # > 0: a touchdown ending a swing this long (only read on a foot in contact)
+    landing[2] = [0.1, 0.0]  # world 2's left foot landed after 0.1 s in the air
     robot, r = struct(K_state.RobotState, ROBOT, n, {"grasp_quat": quat_xyzw(2 * n).reshape(n, 2, 4),
                                                      "height": rand(n, lo=0.4, hi=0.9),
-                                                     "foot_contact": contact})  # fmt: skip
+                                                     "foot_contact": contact, "landing_air_time": landing})  # fmt: skip
     carry, c = struct(K_state.CarryState, CARRY, n)
     gd, gqd = rand(2, 3), quat_xyzw(2)
     goal = rand(n, 4)
@@ -348,6 +353,8 @@ def test_compute_rewards():
         single = contact.sum(1) == 1
         moving = speed + np.abs(cmd[:, 2]) > 0.1
         val["feet_air_time"] = np.where(single & moving, np.minimum(mode_time.min(1), 0.4), 0.0)
+        short = np.where(contact & (landing > 0), np.maximum(0.4 - landing, 0.0), 0.0).sum(1)
+        val["short_swing"] = np.where(moving, short, 0.0)
         gap = np.where(r["swing_reached"] == 1, 0.0, np.abs(r["foot_height"] - K_state.SWING_HEIGHT))
         val["feet_height"] = np.where(moving, np.maximum(gap.min(1) - 0.02, 0), 0.0)
         val["fly"] = (contact.sum(1) == 0).astype(float)
@@ -370,6 +377,7 @@ def test_compute_rewards():
             val["support_force"] = np.linalg.norm(c["force"][:, :2], axis=1)
         got = terms.numpy()
         assert got[2, K_rew.TERM["feet_air_time"]] != 0.0
+        assert got[2, K_rew.TERM["short_swing"]] == pytest.approx(0.3 * weights[K_rew.TERM["short_swing"]] * dt)
         for name in RewardWeights.names():
             k = K_rew.TERM[name]
             np.testing.assert_allclose(got[:, k], val[name] * weights[k] * dt, rtol=2e-4, atol=1e-6, err_msg=name)

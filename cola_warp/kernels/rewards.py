@@ -20,6 +20,7 @@ HEIGHT_SCALE = 0.0625  # (0.25)^2, the release's std of its height and EE terms
 TRACK_SCALE = 0.25  # (0.5)^2, the release's std of its velocity tracking
 TRACK_FINE_SCALE = 0.04  # (0.2)^2: track_lin_vel_fine's narrow kernel
 AIR_TIME_CAP = 0.4
+LANDING_AIR_TIME = 0.4  # short_swing's swing length, s: a swing this long or longer costs nothing at touchdown
 MOVING_COMMAND = 0.1  # |v_xy| + |w_z| of a command above this asks for steps (m/s and rad/s, as the release adds them)
 FEET_NEAR, FEET_FAR, KNEES_NEAR, KNEES_FAR = 0.2, 0.42, 0.18, 0.4  # the release's phase-1 distances, m
 FOOT_YAW_TOLERANCE = 0.2  # |y| of a foot's forward axis (pelvis frame) allowed before feet_yaw counts
@@ -35,6 +36,7 @@ EE_POSITION, EE_ORIENTATION, LIN_VEL_Z, ANG_VEL_XY = (_S["ee_position"], _S["ee_
 ORIENTATION, ACTION_RATE, JOINT_ACC, ENERGY = _S["orientation"], _S["action_rate"], _S["joint_acc"], _S["energy"]
 JOINT_LIMITS, DEVIATION_HIP, DEVIATION_ARMS = _S["joint_limits"], _S["deviation_hip"], _S["deviation_arms"]
 DEVIATION_WAIST_YAW, FEET_SLIP, FEET_AIR_TIME = _S["deviation_waist_yaw"], _S["feet_slip"], _S["feet_air_time"]
+SHORT_SWING = _S["short_swing"]
 STAND_STILL, TERMINATION, TRACK_LIN_VEL_FINE = _S["stand_still"], _S["termination"], _S["track_lin_vel_fine"]
 FEET_HEIGHT, FLY, FEET_TOO_NEAR, FEET_TOO_FAR = _S["feet_height"], _S["fly"], _S["feet_too_near"], _S["feet_too_far"]
 KNEES_TOO_NEAR, KNEES_TOO_FAR = _S["knees_too_near"], _S["knees_too_far"]
@@ -170,6 +172,7 @@ def compute_rewards(
     mode_time = wp.vec2(0.0)
     swing_gap = wp.vec2(0.0)
     toes_out = float(0.0)
+    short = float(0.0)
     for f in range(2):
         toes_out += wp.max(wp.abs(robot.foot_forward_b[w, f][1]) - FOOT_YAW_TOLERANCE, 0.0)
         if robot.foot_contact[w, f] != 0:
@@ -177,6 +180,8 @@ def compute_rewards(
             slip += wp.length(wp.vec2(fv[0], fv[1]))
             in_contact += 1
             mode_time[f] = robot.contact_time[w, f]
+            if robot.landing_air_time[w, f] > 0.0:
+                short += wp.max(LANDING_AIR_TIME - robot.landing_air_time[w, f], 0.0)
         else:
             mode_time[f] = robot.air_time[w, f]
         if robot.swing_reached[w, f] == 0:
@@ -186,6 +191,7 @@ def compute_rewards(
     if in_contact == 1 and steps_asked:
         val[FEET_AIR_TIME] = wp.min(wp.min(mode_time[0], mode_time[1]), AIR_TIME_CAP)
     if steps_asked:
+        val[SHORT_SWING] = short
         val[FEET_HEIGHT] = wp.max(wp.min(swing_gap[0], swing_gap[1]) - SWING_TOLERANCE, 0.0)
     val[FLY] = wp.where(in_contact == 0, 1.0, 0.0)
     feet = wp.length(robot.foot_pos[w, 0] - robot.foot_pos[w, 1])

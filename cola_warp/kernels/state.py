@@ -49,6 +49,8 @@ class RobotState:
     """Time since each foot left contact (0 while in contact), s."""
     contact_time: wp.array2d[float]
     """Time since each foot touched down (0 while in the air), s."""
+    landing_air_time: wp.array2d[float]
+    """Air time of the swing a foot ended by touching down this policy step (0 on other steps), s."""
     swing_reached: wp.array2d[wp.int32]
     """1 once a foot has come within SWING_TOLERANCE of SWING_HEIGHT in its current swing (0 in contact)."""
     knee_pos: wp.array2d[wp.vec3]
@@ -111,12 +113,15 @@ def accumulate_interaction_force(
 
 @wp.func
 def _gait_timers(robot: RobotState, w: int, f: int, contact: bool, new: bool, at_swing_height: bool, dt: float):
-    """Air and contact time of foot f (as Isaac Lab's contact sensor keeps them) and its swing-height flag."""
+    """Air and contact time of foot f (as Isaac Lab's contact sensor keeps them), the air time of a swing that ends
+    this step and its swing-height flag."""
     if new:
         robot.air_time[w, f] = 0.0
         robot.contact_time[w, f] = 0.0
         robot.swing_reached[w, f] = 0
+    robot.landing_air_time[w, f] = 0.0
     if contact:
+        robot.landing_air_time[w, f] = robot.air_time[w, f]
         robot.contact_time[w, f] = robot.contact_time[w, f] + dt
         robot.air_time[w, f] = 0.0
         robot.swing_reached[w, f] = 0

@@ -108,6 +108,10 @@ class RewardWeights:
     """In single stance, min over feet of the time in its current mode (air or contact), capped at 0.4 s, while
     commanded to move (|v_xy| + |w_z| > 0.1, turning included): Isaac Lab's feet_air_time_positive_biped, as the
     release uses it."""
+    short_swing: float = 0.0
+    """At each touchdown while commanded to move, how much shorter than 0.4 s the swing it ends was, s: legged_gym's
+    first-contact air time as a penalty only (off in the release's shape; a negative weight makes each tap of a
+    quick shuffling gait cost, where feet_air_time only pays less for it)."""
     feet_height: float = -0.5
     """While commanded to move: min over feet not yet at swing height this swing of |h_foot - 0.093 m|, less
     0.02 m (the release's penalty_feet_height, for the foot site instead of the ankle link)."""

@@ -292,8 +292,9 @@ class ColaEnv:
         self.robot_state = self._struct(K_state.RobotState, "robot", {
             "lin_vel": (3,), "ang_vel": (3,), "ang_vel_b": (3,), "gravity_b": (3,), "torso_gravity_b": (3,),
             "height": (), "foot_pos": (2, 3), "foot_vel": (2, 3), "foot_contact": (2,), "foot_clearance": (2,),
-            "foot_height": (2,), "air_time": (2,), "contact_time": (2,), "swing_reached": (2,), "knee_pos": (2, 3),
-            "foot_forward_b": (2, 3), "grasp_pos": (2, 3), "grasp_quat": (2, 4)})  # fmt: skip
+            "foot_height": (2,), "air_time": (2,), "contact_time": (2,), "landing_air_time": (2,),
+            "swing_reached": (2,), "knee_pos": (2, 3), "foot_forward_b": (2, 3), "grasp_pos": (2, 3),
+            "grasp_quat": (2, 4)})  # fmt: skip
         self.carry_state = self._struct(K_state.CarryState, "carry", {
             "robot_end": (3,), "human_end": (3,), "com": (3,), "quat": (4,), "com_vel": (3,), "ang_vel": (3,),
             "support_vel": (3,), "support_yaw_rate": (), "force": (3,), "force_sum": (3,)})  # fmt: skip
