@@ -371,7 +371,7 @@ def test_gait_probe_reads_a_lifted_leg_and_a_held_velocity():
     1.2 rad stands on its right foot for the first 0.4 s (before it tips): single stance on every counted step and
     the left foot's lowest point over 2 cm off the floor; set down again after 0.16 s, that foot lands once in the
     0.5 s counted (one touchdown per world in 0.5 s: a cadence of 2 steps/s); held still it neither lifts a foot,
-    lands one nor moves; held moving forward at 0.3 m/s it reads 0.3 m/s."""
+    lands one nor moves (no swing to time); held moving forward at 0.3 m/s it reads 0.3 m/s."""
     env = wbc_env(2, "cpu", seed=0, commands=probe_commands((0.6, 0.0, 0.0)))
     lift = torch.zeros(2, 29)
     for joint, delta in (("left_hip_pitch_joint", -0.8), ("left_knee_joint", 1.2)):
@@ -387,6 +387,8 @@ def test_gait_probe_reads_a_lifted_leg_and_a_held_velocity():
     steps = iter(range(10**6))
     one_step = gait_probe(env, lambda obs: lift if next(steps) < 8 else 0.0 * lift, seconds=0.6, settle=0.1)
     assert one_step.cadence == pytest.approx(2.0) and one_step.falls == 0
+    assert 0.1 < one_step.swing < 0.2  # the leg was held up for 8 steps (0.16 s)
+    assert held.swing == 0.0
 
 
 def test_wbc_cli_probe_writes_every_fixed_command(tmp_path, capsys):

@@ -149,16 +149,15 @@ def _wbc(args) -> int:
 
 def _probe(args, history: int | None, policy: Policy) -> dict:
     """The gait probe of `policy` (loaded once: every probe env has the tracking env's layout and device)."""
-    print(
-        "\n| fixed command | vx (m/s) | vy (m/s) | yaw rate (rad/s) | single stance | foot lift (m) | steps/s | falls |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| fixed command | vx (m/s) | vy (m/s) | yaw rate (rad/s) | single stance | foot lift (m) | steps/s "
+          "| swing (s) | falls |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
     out = {}
     for name, command in PROBE_COMMANDS.items():
         env = wbc_env(args.num_envs, args.device, args.seed, history, commands=probe_commands(command))
         r = gait_probe(env, policy)
         print(f"| {name} | {r.vx:+.3f} | {r.vy:+.3f} | {r.wz:+.3f} | {r.single_stance:.1%} | {r.foot_lift:.3f} | "
-              f"{r.cadence:.2f} | {r.falls} |")  # fmt: skip
+              f"{r.cadence:.2f} | {r.swing:.3f} | {r.falls} |")  # fmt: skip
         out[name] = asdict(r)
     print(f"{args.num_envs} worlds per command, 5 s each (the first second not counted), height {PROBE_HEIGHT} m")
     return out

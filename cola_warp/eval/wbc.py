@@ -81,6 +81,8 @@ class GaitProbe:
     cadence: float
     """Touchdowns (either foot coming into contact) per second of alive world-time: a person walks at about 2;
     a rapid tapping gait reads high, and its rhythm comes back as yaw-rate chatter in the carry."""
+    swing: float
+    """Mean air time of the swings that ended in one of those touchdowns, s (0 without any)."""
     falls: int
     """Worlds whose episode ended in a failure."""
 
@@ -100,7 +102,7 @@ def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float
     obs = env.reset()
     alive = torch.ones(env.num_envs, dtype=torch.bool, device=env.torch_device)
     vel = torch.zeros(3, device=env.torch_device)
-    live_steps, single, lift, touchdowns = 0, 0, 0.0, 0
+    live_steps, single, lift, touchdowns, air = 0, 0, 0.0, 0, 0.0
     contact = env.t_robot_foot_contact.clone()
     for i in range(steps):
         obs, _, done, _ = env.step(policy(obs))
@@ -109,7 +111,9 @@ def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float
         contact = env.t_robot_foot_contact.clone()
         if i < first:
             continue
-        touchdowns += int((landed & alive[:, None]).sum())
+        counted = landed & alive[:, None]
+        touchdowns += int(counted.sum())
+        air += float(env.t_robot_landing_air_time[counted].sum())
         head = torch.cat([heading_velocity(env), env.t_robot_ang_vel[:, 2:3]], dim=1)
         vel += head[alive].sum(dim=0)
         live_steps += int(alive.sum())
@@ -118,7 +122,8 @@ def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float
             lift = max(lift, float(env.t_robot_foot_clearance[alive].max()))
     mean = (vel / max(live_steps, 1)).tolist()
     return GaitProbe(*mean, single_stance=single / max(live_steps, 1), foot_lift=lift,
-                     cadence=touchdowns / max(live_steps * env.dt, 1e-9), falls=int((~alive).sum()))  # fmt: skip
+                     cadence=touchdowns / max(live_steps * env.dt, 1e-9), swing=air / max(touchdowns, 1),
+                     falls=int((~alive).sum()))  # fmt: skip
 
 
 @torch.inference_mode()
