@@ -368,11 +368,11 @@ def test_short_swing_charges_each_touchdown_for_the_swing_time_it_lacked():
         if env.t_robot_foot_contact[1, 0] == 0:
             steps_up += 1
         elif steps_up > 0 and not paid:
-            paid.append((step, env.t_terms[1, slot].item(), steps_up))
+            paid.append((env.t_terms[1, slot].item(), steps_up))
             continue
         assert env.t_terms[1, slot].item() == 0.0
     assert len(paid) == 1
-    _, cost, up = paid[0]
+    cost, up = paid[0]
     assert 3 <= up <= 15 and cost == pytest.approx(-1.0 * dt * (0.4 - up * dt), rel=1e-4)
 
 

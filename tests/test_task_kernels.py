@@ -228,11 +228,10 @@ def test_derive_state():
     # gait timers as Isaac Lab's contact sensor keeps them; a just-reset world starts from zero
     air, on = r0["air_time"].copy(), r0["contact_time"].copy()
     air[1], on[1] = 0.0, 0.0
-    air_before = air.copy()
     np.testing.assert_allclose(robot.air_time.numpy(), np.where(contact, 0.0, air + dt), rtol=1e-6)
     np.testing.assert_allclose(robot.contact_time.numpy(), np.where(contact, on + dt, 0.0), rtol=1e-6)
     # a foot on the ground ended its swing this step (world 1, just reset, had none)
-    np.testing.assert_allclose(robot.landing_air_time.numpy(), np.where(contact, air_before, 0.0), rtol=1e-6)
+    np.testing.assert_allclose(robot.landing_air_time.numpy(), np.where(contact, air, 0.0), rtol=1e-6)
     reached = np.where(contact, 0, r0["swing_reached"])
     reached[1] = 0
     reached[2, 1] = 1  # lifted to within the tolerance of the swing height

@@ -103,15 +103,12 @@ def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float
     alive = torch.ones(env.num_envs, dtype=torch.bool, device=env.torch_device)
     vel = torch.zeros(3, device=env.torch_device)
     live_steps, single, lift, touchdowns, air = 0, 0, 0.0, 0, 0.0
-    contact = env.t_robot_foot_contact.clone()
     for i in range(steps):
         obs, _, done, _ = env.step(policy(obs))
         alive &= ~(done.bool() & ~env.t_truncated.bool())
-        landed = (env.t_robot_foot_contact != 0) & (contact == 0)
-        contact = env.t_robot_foot_contact.clone()
         if i < first:
             continue
-        counted = landed & alive[:, None]
+        counted = (env.t_robot_landing_air_time > 0) & alive[:, None]  # feet that touched down this step
         touchdowns += int(counted.sum())
         air += float(env.t_robot_landing_air_time[counted].sum())
         head = torch.cat([heading_velocity(env), env.t_robot_ang_vel[:, 2:3]], dim=1)
