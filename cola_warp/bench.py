@@ -7,7 +7,6 @@ robot tips over and lies still, which MJWarp's early-exit solver makes cheap, so
 columns also time physics alone from snapshots of the running env: their ratio is the task kernels' cost.
 """
 
-import argparse
 import itertools
 import json
 import time
@@ -187,8 +186,8 @@ def fuzz(env: ColaEnv, steps: int, seed: int = 0, burst_every: int = 50, burst_s
             "naconmax": data.naconmax, "peak_contacts": contacts}  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> list[dict]:
-    p = OneLineParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def _parser() -> OneLineParser:
+    p = OneLineParser(prog="python -m cola_warp.bench", description=__doc__)
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
     p.add_argument("--num-worlds", type=int, nargs="+", default=[4], help="one or more world counts")
     p.add_argument("--objects", nargs="+", default=["none", *OBJECTS], help="'none' is the G1 alone")
@@ -222,6 +221,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
         action="store_true",
         help="also time every kernel of the env step on the GPU (uncaptured; CUDA only)",
     )
+    return p
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    p = _parser()
     args = p.parse_args(argv)
     if args.policy is not None and args.objects != ["none"]:
         p.error("--policy drives the stage-1 env: pass --objects none with it")

@@ -41,12 +41,14 @@ def _parser() -> OneLineParser:
                    help="also hold a few fixed commands for 5 s each: velocity, single stance, foot lift")  # fmt: skip
     c = sub.add_parser("carry", help="the paper's carry table over the fixed scenario set")
     c.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
-    c.add_argument("--objects", nargs="+", choices=list(OBJECTS), default=list(OBJECTS))
-    c.add_argument("--modes", nargs="+", choices=["follower", "leader"], default=["follower", "leader"])
-    c.add_argument("--terrains", nargs="+", choices=["flat", "slope"], default=["flat", "slope"])
-    c.add_argument("--masses", nargs="+", choices=list(carry.MASSES), default=list(carry.MASSES))
-    c.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
-    c.add_argument("--seconds", type=float, default=20.0)
+    c.add_argument("--objects", nargs="+", choices=list(OBJECTS), default=list(OBJECTS), help="objects carried")
+    c.add_argument("--modes", nargs="+", choices=["follower", "leader"], default=["follower", "leader"],
+                   help="goal hidden (follower) or given (leader)")  # fmt: skip
+    c.add_argument("--terrains", nargs="+", choices=["flat", "slope"], default=["flat", "slope"], help="ground")
+    c.add_argument("--masses", nargs="+", choices=list(carry.MASSES), default=list(carry.MASSES),
+                   help="object mass: nominal (inside the training range) or heavy (outside it)")  # fmt: skip
+    c.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3], help="one run of every scenario per seed")
+    c.add_argument("--seconds", type=float, default=20.0, help="episode length, s")
     c.add_argument("--by-scenario", action="store_true", help="also a row per scenario")
     s = sub.add_parser("sweep", help="force-ramp and vertical compliance sweeps, as PNG plots")
     s.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
@@ -61,9 +63,11 @@ def _parser() -> OneLineParser:
     lc.add_argument("--out", default="curves.png", help="the PNG to write")
     lc.add_argument("--smooth", type=int, default=20, help="trailing mean over this many iterations")
     for sp in (w, c, s):
-        sp.add_argument("--num-envs", type=int, default=1024 if sp is not s else 16)
-        sp.add_argument("--device", default="cpu")
-        sp.add_argument("--seed", type=int, default=1)
+        sp.add_argument("--num-envs", type=int, default=1024 if sp is not s else 16,
+                        help="worlds" + (" per scenario and seed" if sp is c else ""))  # fmt: skip
+        sp.add_argument("--device", default="cpu", help='warp device: "cpu", "cuda" or "cuda:N"')
+        if sp is not c:  # carry has --seeds
+            sp.add_argument("--seed", type=int, default=1, help="seed of the worlds' draws")
         sp.add_argument("--json", default=None, help="also write the result here")
     return p
 

@@ -32,20 +32,22 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
     for stage in STAGES:
         s = sub.add_parser(stage, help=f"train the {stage} stage")
-        s.add_argument("--mode", choices=["follower", "leader"], default="leader")
+        s.add_argument("--mode", choices=["follower", "leader"], default="leader",
+                       help="carry stages: goal command hidden (follower) or given (leader)")  # fmt: skip
         s.add_argument("--object", default="box", help="box, rod, stretcher, desk or mixed")
         s.add_argument("--terrain", choices=TERRAINS, default="flat", help="tiled: terrain curriculum (any stage)")
         s.add_argument("--num-envs", type=int, default=4096, help="worlds per rank (per GPU under torchrun)")
-        s.add_argument("--device", default="cuda")
+        s.add_argument("--device", default="cuda", help='warp and torch device: "cuda", "cuda:N" or "cpu"')
         s.add_argument("--max-iterations", type=int, default=1500,
                        help="total iterations of the run (a resumed run stops at the same count)")  # fmt: skip
         s.add_argument("--history", type=int, default=None, help="default 10 (25 for the student)")
-        s.add_argument("--seed", type=int, default=0)
+        s.add_argument("--seed", type=int, default=0, help="seed of the worlds' draws and of torch")
         s.add_argument("--base", default=None, help="previous stage checkpoint (teacher: WBC; student: teacher)")
-        s.add_argument("--baseline", choices=BASELINES, default="none")
+        s.add_argument("--baseline", choices=BASELINES, default="none",
+                       help="paper baseline: vanilla_mlp, explicit_goal (teacher), transformer (student)")  # fmt: skip
         s.add_argument("--resume", default=None, help="checkpoint of this stage to go on from")
         s.add_argument("--run-dir", default=None, help="default runs/<stage>")
-        s.add_argument("--save-interval", type=int, default=50)
+        s.add_argument("--save-interval", type=int, default=50, help="iterations between checkpoints")
         s.add_argument(
             "--max-seconds",
             type=float,
@@ -73,17 +75,19 @@ def _parser() -> argparse.ArgumentParser:
         )
         s.add_argument("--torch-compile", default=None, help="rsl-rl torch_compile_mode")
         s.add_argument("--no-tf32", dest="tf32", action="store_false", help="full-precision float32 matmuls on CUDA")
-        s.add_argument("--rrd-every", type=int, default=0, help="log world 0's rollout to an .rrd every N iterations")
+        s.add_argument(
+            "--rrd-every", type=int, default=0, help="log world 0's rollout to an .rrd every N iterations (0: never)"
+        )
         s.add_argument("--rrd-seconds", type=float, default=4.0, help="length of those rollouts, s")
     r = sub.add_parser("replay", help="sim-to-sim: the exported policy in native MuJoCo vs the MJWarp rollout")
     r.add_argument("--onnx", required=True, help="exported policy.onnx (WBC or student)")
-    r.add_argument("--seconds", type=float, default=1.0)
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seconds", type=float, default=1.0, help="simulated seconds to replay")
+    r.add_argument("--seed", type=int, default=0, help="seed of the start state")
     sl = sub.add_parser("slim", help="copy a checkpoint without its optimizer moments (the form kept in git)")
-    sl.add_argument("checkpoint")
+    sl.add_argument("checkpoint", help="a run's model_<it>.pt")
     sl.add_argument("--out", required=True, help="where to write it")
     e = sub.add_parser("export", help="export a checkpoint to ONNX and TorchScript with metadata")
-    e.add_argument("checkpoint")
+    e.add_argument("checkpoint", help="a run's model_<it>.pt or a slim checkpoint")
     e.add_argument("--out", default=None, help="folder (default: next to the checkpoint)")
     e.add_argument("--name", default="policy", help="file stem of the three files (e.g. wbc, to ship as the stage's)")
     return p

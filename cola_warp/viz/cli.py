@@ -36,11 +36,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--num-worlds", type=int, default=2, help="worlds simulated and logged")
     p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds to roll out")
     p.add_argument("--device", default="cpu", help='warp device: "cpu", "cuda" or "cuda:N"')
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the worlds' draws")
     p.add_argument("--save", metavar="RUN.rrd", help="write a recording instead of streaming to a viewer")
     p.add_argument("--web", action="store_true", help="serve the web viewer even when a display exists")
-    p.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT)
-    p.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT)
+    p.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT, help="web viewer's HTTP port")
+    p.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT, help="Rerun's data port for the web viewer")
     p.add_argument("--realtime", action="store_true", help="pace the rollout to simulated time")
     p.add_argument("--serve-seconds", type=float, default=None,
                    help="web viewer: keep serving this long after the rollout (default: until Ctrl-C)")  # fmt: skip
