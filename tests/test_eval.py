@@ -29,6 +29,18 @@ def test_carry_table_is_deterministic(capsys):
     assert all(np.isfinite(v[0]) for v in heavy.values())
 
 
+def test_carry_eval_reports_each_rollout_as_it_ends():
+    cases = carry.scenarios(("box",), ("follower",), ("flat",), ("nominal", "heavy"))
+    lines = []
+    result = carry.evaluate({"zeros": zero_policy}, {"zeros": "student"}, cases, [1, 2], 2, 0.2, "cpu",
+                            progress=lines.append)  # fmt: skip
+    assert [line.split("]")[0] for line in lines] == ["[1/4", "[2/4", "[3/4", "[4/4"]
+    assert "box/follower/flat/heavy seed 2" in lines[-1]
+    force = result["zeros"]["scenarios"]["box/follower/flat/heavy"]["interaction_force"][0]
+    said = [float(line.split("Avg E.F. ")[1].split(" N")[0]) for line in lines[2:]]
+    assert np.mean(said) == pytest.approx(force, abs=0.01)
+
+
 def test_carry_eval_reads_how_long_each_world_lived():
     """A limp robot (zero actions) fails within 3 s: the table's lived seconds are the mean over worlds of the steps
     up to and including each world's first ending, counted here by stepping the same env by hand; its falls and

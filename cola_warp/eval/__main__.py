@@ -9,6 +9,7 @@ Policies are `NAME=PATH` (an rsl-rl checkpoint or its ONNX export; the layout re
 
 import json
 import sys
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -173,7 +174,8 @@ def _carry(args) -> int:
     cases = carry.scenarios(tuple(args.objects), tuple(args.modes), tuple(args.terrains), tuple(args.masses))
     results = carry.evaluate({n: _loader(p, stage[n]) for n, (p, _) in named.items()}, stage, cases, args.seeds,
                              args.num_envs, args.seconds, args.device,
-                             history={n: lay["history"] for n, (_, lay) in named.items()})  # fmt: skip
+                             history={n: lay["history"] for n, (_, lay) in named.items()},
+                             progress=lambda line: print(line, file=sys.stderr, flush=True))  # fmt: skip
     print(carry.markdown(results, args.by_scenario))
     print(f"{len(cases)} scenarios x {len(args.seeds)} seeds, {args.num_envs} worlds, {args.seconds:g} s, actor mean")
     _write(args.json, results)
@@ -185,7 +187,8 @@ def _sweep(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     ramps, verticals, summary = {}, {}, {}
-    for name, (path, layout) in named.items():
+    start = time.perf_counter()
+    for k, (name, (path, layout)) in enumerate(named.items()):
         env = sweeps.sweep_env(args.num_envs, args.device, args.seed, layout["history"], args.object,
                                layout["stage"], layout["mode"], tuple(layout.get("obs_groups") or ()))  # fmt: skip
         policy, _ = load_policy(path, env, "wbc" if args.object == "none" else carry.env_stage(layout["stage"]))
@@ -195,6 +198,7 @@ def _sweep(args) -> int:
         heights = {f: float(tr.height[-last_2s:].mean()) for f, tr in verticals[name].items()}
         summary[name] = {"onset_force": sweeps.onset_force(ramps[name]), "height_under_force": heights,
                          "speed_under_held_force": sweeps.held_force(env, policy)}  # fmt: skip
+        print(f"[{k + 1}/{len(named)}] {name} swept ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
     sweeps.plot_force_ramp(ramps, str(out / "force_ramp.png"))
     sweeps.plot_vertical(verticals, str(out / "vertical.png"))
     if args.rrd:

@@ -17,6 +17,7 @@ policy that fails early is read beside how long it lived.
 Physics nominal (no domain randomization), object length nominal.
 """
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -126,12 +127,15 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
 
 def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, str], cases: list[Scenario],
              seeds: list[int], num_envs: int, seconds: float, device: str,
-             history: dict[str, int | None] | None = None) -> dict[str, dict]:  # fmt: skip
+             history: dict[str, int | None] | None = None,
+             progress: Callable[[str], None] | None = None) -> dict[str, dict]:  # fmt: skip
     """{policy: {"scenarios": {name: {metric: (mean, std over seeds)}}, "overall": {metric: (mean, std over seeds of
     the mean over scenarios)}}}; `policies` maps a
     name to a loader that builds the policy for an env (the env is built per scenario and seed); `stage` is the
-    env stage each policy runs in (teacher: privileged groups; student/wbc: proprioception)."""
+    env stage each policy runs in (teacher: privileged groups; student/wbc: proprioception). `progress`, if given,
+    gets a line after each rollout."""
     out = {}
+    total, done, start = len(policies) * len(cases) * len(seeds), 0, time.perf_counter()
     for name, load in policies.items():
         runs = {}  # scenario -> one result per seed
         for case in cases:
@@ -139,6 +143,11 @@ def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, 
             for seed in seeds:
                 env = carry_env(case, stage[name], num_envs, device, seed, (history or {}).get(name))
                 runs[case.name].append(rollout_metrics(env, load(env), seconds))
+                done += 1
+                if progress is not None:
+                    r, spent = runs[case.name][-1], time.perf_counter() - start
+                    progress(f"[{done}/{total}] {name} {case.name} seed {seed}: Lin. Vel. {r['lin_vel_err']:.3f}, "
+                             f"Avg E.F. {r['interaction_force']:.2f} N ({spent:.0f} s)")  # fmt: skip
         per_case = {case: {m: _spread([r[m] for r in rs]) for m in METRICS} for case, rs in runs.items()}
         per_seed = {m: [_spread([rs[i][m] for rs in runs.values()])[0] for i in range(len(seeds))] for m in METRICS}
         out[name] = {"scenarios": per_case, "overall": {m: _spread(v) for m, v in per_seed.items()}}
