@@ -78,6 +78,11 @@ def _fail(message: str) -> int:
     return 2
 
 
+def _progress(line: str) -> None:
+    """How far a long evaluation has come, on stderr (the results go to stdout)."""
+    print(line, file=sys.stderr, flush=True)
+
+
 def _name_and_path(spec: str, option: str) -> tuple[str, str]:
     name, sep, path = spec.partition("=")
     if not sep or not name or not path:
@@ -175,7 +180,7 @@ def _carry(args) -> int:
     results = carry.evaluate({n: _loader(p, stage[n]) for n, (p, _) in named.items()}, stage, cases, args.seeds,
                              args.num_envs, args.seconds, args.device,
                              history={n: lay["history"] for n, (_, lay) in named.items()},
-                             progress=lambda line: print(line, file=sys.stderr, flush=True))  # fmt: skip
+                             progress=_progress)  # fmt: skip
     print(carry.markdown(results, args.by_scenario))
     print(f"{len(cases)} scenarios x {len(args.seeds)} seeds, {args.num_envs} worlds, {args.seconds:g} s, actor mean")
     _write(args.json, results)
@@ -198,7 +203,7 @@ def _sweep(args) -> int:
         heights = {f: float(tr.height[-last_2s:].mean()) for f, tr in verticals[name].items()}
         summary[name] = {"onset_force": sweeps.onset_force(ramps[name]), "height_under_force": heights,
                          "speed_under_held_force": sweeps.held_force(env, policy)}  # fmt: skip
-        print(f"[{k + 1}/{len(named)}] {name} swept ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+        _progress(f"[{k + 1}/{len(named)}] {name} swept ({time.perf_counter() - start:.0f} s)")
     sweeps.plot_force_ramp(ramps, str(out / "force_ramp.png"))
     sweeps.plot_vertical(verticals, str(out / "vertical.png"))
     if args.rrd:
