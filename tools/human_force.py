@@ -10,9 +10,9 @@ Per step of every alive world (the steps `eval carry` averages Avg E.F. over, so
 - robot: |m a - F|, the robot's horizontal force on the object.
 Means over scenarios, then mean ± standard deviation over seeds.
 
-`--intent-command NAME` gives a stage-1 policy the human's intended velocity (v_applied, into the robot's heading
-frame; and its yaw rate) in its command in place of the goal: the Locomotion baseline told, each step, exactly what
-the human means.
+`--intent-command NAME` gives a stage-1 policy or a leader student the human's intended velocity (v_applied, into
+the robot's heading frame; and its yaw rate) in its command in place of the goal: the policy told, each step,
+exactly what the human means.
 
     git show 0401844:cola_warp/policies/wbc.onnx > wbc_14698.onnx   # the Locomotion baseline's stage 1
     python tools/human_force.py --policy cola_l=cola_warp/policies/student_leader.onnx \
@@ -38,7 +38,8 @@ SATURATED = 0.95
 
 
 def intent_command(env: ColaEnv, policy: Policy, history: int) -> Policy:
-    """`policy` (a stage-1 policy of `history` frames) with the human's intended velocity as its command."""
+    """`policy` (reading `history` policy frames, then the command) with the human's intended velocity as its
+    command."""
     offset = history * POLICY_FRAME
     qpos = wp.to_torch(env.world.data.qpos)
 
@@ -97,7 +98,7 @@ def main() -> None:
     parser.add_argument("--policy", action="append", required=True, metavar="NAME=PATH",
                         help="a policy to measure (ONNX export or checkpoint); repeat for more")  # fmt: skip
     parser.add_argument("--intent-command", action="append", default=[], metavar="NAME",
-                        help="a stage-1 policy to command with the human's intent")  # fmt: skip
+                        help="a stage-1 policy or leader student to command with the human's intent")  # fmt: skip
     parser.add_argument("--mode", default="leader", choices=("leader", "follower"))
     parser.add_argument("--objects", nargs="+", default=list(OBJECTS), choices=list(OBJECTS))
     parser.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
@@ -109,8 +110,10 @@ def main() -> None:
     for name in args.intent_command:
         if name not in policies:
             parser.error(f"--intent-command {name}: no --policy of that name")
-        if layouts[name].get("stage") != "wbc":
-            parser.error(f"--intent-command {name}: {policies[name]} is not a stage-1 policy")
+        layout = layouts[name]
+        if not (layout.get("stage") == "wbc" or (layout.get("stage") == "student" and layout.get("mode") == "leader")):
+            parser.error(f"--intent-command {name}: {policies[name]} is neither a stage-1 policy nor a leader student "
+                         "(the policies whose command holds the goal's velocity)")  # fmt: skip
 
     print("| policy | " + " | ".join(TERMS) + " |\n|" + "---|" * (len(TERMS) + 1))
     for name, path in policies.items():
