@@ -20,6 +20,7 @@ exactly what the human means.
 """
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -105,7 +106,11 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--seconds", type=float, default=20.0)
     args = parser.parse_args()
-    policies = dict(spec.split("=", 1) for spec in args.policy)
+    specs = [spec.split("=", 1) for spec in args.policy]
+    for spec in specs:
+        if len(spec) != 2 or not Path(spec[1]).is_file():
+            parser.error(f"--policy {'='.join(spec)}: want NAME=PATH, PATH an ONNX export or checkpoint")
+    policies = dict(specs)
     layouts = {name: checkpoint_layout(path) or {} for name, path in policies.items()}
     for name in args.intent_command:
         if name not in policies:
