@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
 from cola_warp.eval.carry import WALKING_INTENT, Scenario, carry_env, env_stage
+from cola_warp.eval.wbc import heading_velocity
 from cola_warp.kernels.observations import POLICY_FRAME
 from cola_warp.kernels.support import VEL_KI, VEL_KP
 from cola_warp.tasks.env import ColaEnv
@@ -42,16 +42,11 @@ def intent_command(env: ColaEnv, policy: Policy, history: int) -> Policy:
     """`policy` (reading `history` policy frames, then the command) with the human's intended velocity as its
     command."""
     offset = history * POLICY_FRAME
-    qpos = wp.to_torch(env.world.data.qpos)
 
     def act(obs):
-        w, x, y, z = qpos[:, 3:7].unbind(1)
-        yaw = torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        c, s, intent = torch.cos(yaw), torch.sin(yaw), env.t_applied
         cmd = obs["policy"]
-        cmd[:, offset] = c * intent[:, 0] + s * intent[:, 1]
-        cmd[:, offset + 1] = -s * intent[:, 0] + c * intent[:, 1]
-        cmd[:, offset + 2] = intent[:, 2]
+        cmd[:, offset : offset + 2] = heading_velocity(env, env.t_applied[:, :2])
+        cmd[:, offset + 2] = env.t_applied[:, 2]
         return policy(obs)
 
     return act

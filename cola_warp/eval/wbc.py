@@ -171,10 +171,12 @@ def reference(commands: CommandConfig, nominal_height: float) -> TrackingResult:
     return TrackingResult(lin, yaw, height, survival=1.0, worlds=0, seconds=0.0)
 
 
-def heading_velocity(env: ColaEnv) -> torch.Tensor:
-    """(n, 2) planar pelvis velocity of every world in its heading frame (forward, left), m/s."""
+def heading_velocity(env: ColaEnv, world_velocity: torch.Tensor | None = None) -> torch.Tensor:
+    """(n, 2) a planar world-frame velocity (default: the pelvis's) of every world in its robot's heading frame
+    (forward, left), m/s."""
     yaw = _yaw(env.world.qpos[:, 3:7])
-    v, c, s = env.t_robot_lin_vel, torch.cos(yaw), torch.sin(yaw)
+    v = env.t_robot_lin_vel if world_velocity is None else world_velocity
+    c, s = torch.cos(yaw), torch.sin(yaw)
     return torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]], dim=1)
 
 
