@@ -33,7 +33,9 @@ from cola_warp.kernels.support import VEL_KI, VEL_KP
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy, checkpoint_layout, load_policy
 
-TERMS = ("force", "integral", "proportional", "saturated", "along_intent", "inertia", "robot")
+STEP_TERMS = ("force", "integral", "proportional", "saturated", "inertia", "robot")
+"""The terms averaged over every alive step; along_intent is over the alive steps where the human means to walk."""
+TERMS = (*STEP_TERMS[:4], "along_intent", *STEP_TERMS[4:])
 SATURATED = 0.95
 """An integral force above this share of its cap counts as saturated."""
 
@@ -59,7 +61,7 @@ def force_terms(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, float
     dev, n = env.torch_device, env.num_envs
     cap = env.cfg.support.integral_cap
     alive = torch.ones(n, dtype=torch.bool, device=dev)
-    sums, count = torch.zeros(len(TERMS), device=dev), torch.zeros((), device=dev)
+    sums, count = torch.zeros(len(STEP_TERMS), device=dev), torch.zeros((), device=dev)
     along, walking = torch.zeros((), device=dev), torch.zeros((), device=dev)
     prev_vel = env.t_carry_com_vel[:, :2].clone()
     for _ in range(int(round(seconds / env.dt))):
@@ -77,16 +79,16 @@ def force_terms(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, float
         intent = env.t_applied[:, :2]
         speed = intent.norm(dim=1)
         terms = torch.stack([force.norm(dim=1), integral_norm, env.t_gains[:, VEL_KP] * error.norm(dim=1),
-                             (integral_norm > SATURATED * cap).float(), torch.zeros_like(speed),
-                             inertia.norm(dim=1), (inertia - force).norm(dim=1)])  # fmt: skip
+                             (integral_norm > SATURATED * cap).float(), inertia.norm(dim=1),
+                             (inertia - force).norm(dim=1)])  # fmt: skip
         sums += (terms * live).sum(dim=1)
         count += live.sum()
         walks = live & (speed >= WALKING_INTENT)
         along += ((integral * intent).sum(dim=1) / speed.clamp(min=1e-6) * walks).sum()
         walking += walks.sum()
-    means = (sums / count.clamp(min=1)).tolist()
-    means[TERMS.index("along_intent")] = float(along / walking) if walking > 0 else float("nan")
-    return dict(zip(TERMS, means, strict=True))
+    out = dict(zip(STEP_TERMS, (sums / count.clamp(min=1)).tolist(), strict=True))
+    out["along_intent"] = float(along / walking) if walking > 0 else float("nan")
+    return {t: out[t] for t in TERMS}
 
 
 def main() -> None:
