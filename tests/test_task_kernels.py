@@ -366,7 +366,8 @@ def test_compute_rewards():
         for name in CARRY_ONLY:
             val[name] = np.zeros(n)
         if has_object:
-            val["robot_lin_vel"] = np.exp(-((v[:, :2] - applied[:, :2]) ** 2).sum(1) / 0.25)
+            lag2 = ((v[:, :2] - applied[:, :2]) ** 2).sum(1)
+            val["robot_lin_vel"], val["robot_lin_vel_fine"] = np.exp(-lag2 / 0.25), np.exp(-lag2 / 0.04)
             val["robot_yaw_vel"] = np.exp(-((r["ang_vel"][:, 2] - applied[:, 2]) ** 2) / 0.25)
             cv = c["com_vel"]
             val["obj_lin_vel"] = np.exp(-np.linalg.norm(cv[:, :2] - applied[:, :2], axis=1))

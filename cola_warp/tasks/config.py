@@ -147,6 +147,10 @@ class RewardWeights:
     means to walk at (the release's carry-stage track_lin_vel_xy_yaw_frame_exp_world, 2.0, std 0.5; the paper adds
     its carry table to the WBC's tracking terms). Without it a leader that stands still lost only the object term's
     1 - e^-|v| and stood while the human pushed."""
+    robot_lin_vel_fine: float = 0.0
+    """Carry: exp(-|v_pelvis,xy - v_applied|^2 / 0.04), world (off in the release's shape): track_lin_vel_fine's narrow
+    kernel on the human's intent, which pays for the last 0.1-0.3 m/s of the human's pace, where robot_lin_vel's is
+    nearly flat (at a lag of 0.14 m/s robot_lin_vel still pays 93 %)."""
     robot_yaw_vel: float = 0.5
     """Carry: exp(-(w_z - w_applied)^2 / 0.25): the robot's yaw rate against the human's intended one (the
     release's carry-stage yaw-rate tracking, 0.5, std 0.5)."""
@@ -174,8 +178,8 @@ class RewardWeights:
 WBC_ONLY = ("track_lin_vel", "track_ang_vel", "track_lin_vel_fine", "height_error", "height_tracking", "ee_position",
             "ee_orientation", "stand_still")  # fmt: skip
 """Terms that track the WBC's own command: off in the carry env, whose tracking terms track the human's intent."""
-CARRY_ONLY = ("robot_lin_vel", "robot_yaw_vel", "obj_lin_vel", "obj_yaw_vel", "obj_z_vel", "end_height",
-              "support_force")  # fmt: skip
+CARRY_ONLY = ("robot_lin_vel", "robot_lin_vel_fine", "robot_yaw_vel", "obj_lin_vel", "obj_yaw_vel", "obj_z_vel",
+              "end_height", "support_force")  # fmt: skip
 
 
 @dataclass(frozen=True)
