@@ -204,8 +204,9 @@ def compute_rewards(
 
     if has_object != 0:
         dv = wp.vec2(v[0] - applied[w, 0], v[1] - applied[w, 1])
-        val[ROBOT_LIN_VEL] = wp.exp(-wp.dot(dv, dv) / TRACK_SCALE)
-        val[ROBOT_LIN_VEL_FINE] = wp.exp(-wp.dot(dv, dv) / TRACK_FINE_SCALE)
+        lag2 = wp.dot(dv, dv)
+        val[ROBOT_LIN_VEL] = wp.exp(-lag2 / TRACK_SCALE)
+        val[ROBOT_LIN_VEL_FINE] = wp.exp(-lag2 / TRACK_FINE_SCALE)
         val[ROBOT_YAW_VEL] = wp.exp(-((yaw_rate - applied[w, 2]) ** 2.0) / TRACK_SCALE)
         cv = carry.com_vel[w]
         val[OBJ_LIN_VEL] = phi(wp.length(wp.vec2(cv[0] - applied[w, 0], cv[1] - applied[w, 1])))
