@@ -113,6 +113,23 @@ def test_max_seconds_stops_saves_and_resumes(tmp_path, capsys):
     assert rows == [1, 2, 3] and read(latest(run))["iter"] == 2
 
 
+def test_resume_trains_at_this_runs_fixed_rate(chain, tmp_path, capsys):
+    """Adam's saved state carries the rate its run trained at; a resume under a fixed rate trains at this run's
+    --learning-rate instead (PPO after an adaptive run, and distillation), and says that it changed."""
+    for stage in ("wbc", "student"):
+        saved = torch.load(latest(chain[stage]), weights_only=False)["optimizer_state_dict"]["param_groups"][0]["lr"]
+        run = tmp_path / stage
+        fixed = ["--lr-schedule", "fixed"] if stage == "wbc" else []
+        base = ["--base", str(latest(chain["teacher"]))] if stage == "student" else []
+        args = [stage, *COMMON, "--max-iterations", "4", *fixed, "--learning-rate", "2e-4", *base]
+        assert main([*args, "--run-dir", str(run), "--resume", str(latest(chain[stage]))]) == 0
+        assert f"trained at a rate of {saved:g}: this run's is 0.0002" in capsys.readouterr().out
+        rows = [json.loads(line) for line in (run / "progress.jsonl").read_text().splitlines()]
+        assert [(r["it"], r["learning_rate"]) for r in rows] == [(3, pytest.approx(2e-4)), (4, pytest.approx(2e-4))]
+        ckpt = torch.load(latest(run), weights_only=False)
+        assert ckpt["optimizer_state_dict"]["param_groups"][0]["lr"] == pytest.approx(2e-4)
+
+
 def test_resume_continues_iterations(chain, tmp_path):
     """--max-iterations is the run's total: resuming model_0 of a 2-iteration run does iteration 1 only, and the
     progress rows after the checkpoint are replaced, not repeated."""

@@ -81,8 +81,11 @@ class _Checkpointing:
             note = ck.teacher_note(ckpt, self.alg.save()[ck.TEACHER_KEY], path)
             if note:
                 print(f"[{self.layout['stage']}] {note}", flush=True)
-        if parts is not None and self.cfg["algorithm"].get("schedule") == "adaptive":
-            self._restart_adaptive_rate()
+        if self.cfg["algorithm"].get("schedule") == "adaptive":
+            if parts is not None:
+                self._restart_adaptive_rate()
+        else:
+            self._keep_fixed_rate(path)
         self.current_learning_iteration = ckpt["iter"] + 1
         env_rng = ck.restore_rng(ckpt["infos"]["rng"])
         env = self.vec.env
@@ -136,6 +139,16 @@ class _Checkpointing:
         self.alg.learning_rate = ADAPTIVE_FLOOR
         for group in self.alg.optimizer.param_groups:
             group["lr"] = ADAPTIVE_FLOOR
+
+    def _keep_fixed_rate(self, path: str) -> None:
+        """A fixed rate is this run's --learning-rate: loading Adam's state would otherwise bring back the rate the
+        checkpoint was trained at."""
+        rate, saved = self.cfg["algorithm"]["learning_rate"], self.alg.optimizer.param_groups[0]["lr"]
+        if saved != rate:
+            print(f"[{self.layout['stage']}] {path} trained at a rate of {saved:g}: this run's is {rate:g}", flush=True)
+        self.alg.learning_rate = rate
+        for group in self.alg.optimizer.param_groups:
+            group["lr"] = rate
 
     def _one_line_log(self, original, **kw) -> None:
         self._log_iteration(original, **kw)
