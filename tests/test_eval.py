@@ -424,3 +424,12 @@ def test_wbc_cli_defaults_to_the_shipped_policy(capsys, monkeypatch):
     monkeypatch.setattr(cli, "shipped_policy", lambda stage, mode="leader": None)
     assert main(["wbc", "--num-envs", "1", "--seconds", "0.1"]) == 2
     assert "--checkpoint" in capsys.readouterr().err
+
+
+def test_carry_cli_names_a_missing_or_foreign_policy_file(tmp_path, capsys):
+    assert main(["carry", "--policy", f"x={tmp_path / 'none.onnx'}", "--seconds", "0.1"]) == 2
+    assert f"--policy x: no file at {tmp_path / 'none.onnx'}" in capsys.readouterr().err
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(2)}, foreign)
+    assert main(["carry", "--policy", f"y={foreign}", "--seconds", "0.1"]) == 2
+    assert "no layout recorded" in capsys.readouterr().err

@@ -95,6 +95,8 @@ def _named(specs: list[str]) -> dict[str, tuple[str, dict]]:
     out = {}
     for spec in specs:
         name, path = _name_and_path(spec, "--policy")
+        if not Path(path).is_file():
+            raise ValueError(f"--policy {name}: no file at {path}")
         layout = checkpoint_layout(path)
         if layout is None:
             raise ValueError(f"{path} is not a readable cola_warp checkpoint or export (no layout recorded)")
