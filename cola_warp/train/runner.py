@@ -81,11 +81,10 @@ class _Checkpointing:
             note = ck.teacher_note(ckpt, self.alg.save()[ck.TEACHER_KEY], path)
             if note:
                 print(f"[{self.layout['stage']}] {note}", flush=True)
-        if self.cfg["algorithm"].get("schedule") == "adaptive":
-            if parts is not None:
-                self._restart_adaptive_rate()
-        else:
+        if self.cfg["algorithm"].get("schedule") != "adaptive":
             self._keep_fixed_rate(path)
+        elif parts is not None:
+            self._restart_adaptive_rate()
         self.current_learning_iteration = ckpt["iter"] + 1
         env_rng = ck.restore_rng(ckpt["infos"]["rng"])
         env = self.vec.env
@@ -136,9 +135,7 @@ class _Checkpointing:
         """Fresh Adam moments make the first steps sign steps of the full rate (at 1e-3 they moved a trained
         policy by a KL of 11 in one iteration); from the floor the KL-driven rate climbs back (x1.5 a mini-batch)
         as far as the desired KL allows."""
-        self.alg.learning_rate = ADAPTIVE_FLOOR
-        for group in self.alg.optimizer.param_groups:
-            group["lr"] = ADAPTIVE_FLOOR
+        self._set_rate(ADAPTIVE_FLOOR)
 
     def _keep_fixed_rate(self, path: str) -> None:
         """A fixed rate is this run's --learning-rate: loading Adam's state would otherwise bring back the rate the
@@ -146,6 +143,10 @@ class _Checkpointing:
         rate, saved = self.cfg["algorithm"]["learning_rate"], self.alg.optimizer.param_groups[0]["lr"]
         if saved != rate:
             print(f"[{self.layout['stage']}] {path} trained at a rate of {saved:g}: this run's is {rate:g}", flush=True)
+        self._set_rate(rate)
+
+    def _set_rate(self, rate: float) -> None:
+        """The algorithm's rate and every optimizer group's, which rsl-rl reads and updates separately."""
         self.alg.learning_rate = rate
         for group in self.alg.optimizer.param_groups:
             group["lr"] = rate
