@@ -18,8 +18,8 @@ import torch
 import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
-from cola_warp.assets.scene import FOOT_COLLIDERS, SOLE_CONTACTS, SceneConfig, build_scene
-from cola_warp.cli import OneLineParser
+from cola_warp.assets.scene import FOOT_COLLIDERS, SOLE_CONTACTS, TERRAINS, SceneConfig, build_scene
+from cola_warp.cli import OneLineParser, positive_int
 from cola_warp.tasks import ColaEnv, carry_config, wbc_config
 from cola_warp.tasks.config import RandomizationConfig
 from cola_warp.viz.policy import Policy, load_policy
@@ -189,28 +189,31 @@ def fuzz(env: ColaEnv, steps: int, seed: int = 0, burst_every: int = 50, burst_s
 def _parser() -> OneLineParser:
     p = OneLineParser(prog="python -m cola_warp.bench", description=__doc__)
     p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N")
-    p.add_argument("--num-worlds", type=int, nargs="+", default=[4], help="one or more world counts")
-    p.add_argument("--objects", nargs="+", default=["none", *OBJECTS], help="'none' is the G1 alone")
-    p.add_argument("--steps", type=int, default=None, help="timed steps (default: 200 on CUDA, 20 on CPU)")
+    p.add_argument("--num-worlds", type=positive_int, nargs="+", default=[4], help="one or more world counts")
+    p.add_argument("--objects", nargs="+", default=["none", *OBJECTS], choices=["none", *OBJECTS],
+                   help="'none' is the G1 alone")  # fmt: skip
+    p.add_argument("--steps", type=positive_int, default=None, help="timed steps (default: 200 on CUDA, 20 on CPU)")
     p.add_argument("--physics-only", action="store_true", help="skip the env measurement")
     p.add_argument("--breakdown", action="store_true", help="also time each stage of the env step (uncaptured)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.add_argument("--fuzz", action="store_true",
                    help="instead: random and extreme actions in the WBC and the mixed-object teacher envs")  # fmt: skip
-    p.add_argument("--fuzz-steps", type=int, default=None,
+    p.add_argument("--fuzz-steps", type=positive_int, default=None,
                    help="env steps per fuzzed env (default: 10^7 world-steps on CUDA, 200 steps on CPU)")  # fmt: skip
-    p.add_argument("--terrain", default="flat", help="ground of every scene (flat, tiles, pyramid, rough, waves)")
+    p.add_argument("--terrain", default="flat", choices=list(TERRAINS), help="ground of every scene")
     p.add_argument("--foot-colliders", nargs="+", default=[SceneConfig().foot_collider], choices=FOOT_COLLIDERS,
                    help="foot collision geometry; several: each scene once per collider")  # fmt: skip
     p.add_argument("--sole-contacts", nargs="+", default=[SceneConfig().sole_contact], choices=SOLE_CONTACTS,
                    help="how sphere feet meet a tiled terrain; several: each tiled scene once per way")  # fmt: skip
-    p.add_argument("--solver-iterations", type=int, nargs="+", default=[SceneConfig().solver_iterations],
+    p.add_argument("--solver-iterations", type=positive_int, nargs="+", default=[SceneConfig().solver_iterations],
                    help="cap on Newton iterations a physics step; several: each scene once per cap")  # fmt: skip
     p.add_argument("--compare-randomization", action="store_true",
                    help="also time each scene with nominal physics on flat ground (and, off flat ground, randomized on "
                         "flat ground)")  # fmt: skip
-    p.add_argument("--nconmax", type=int, default=None, help="contacts per world (default: sized from the scene)")
-    p.add_argument("--njmax", type=int, default=None, help="constraint rows per world (default: sized from the scene)")
+    p.add_argument("--nconmax", type=positive_int, default=None,
+                   help="contacts per world (default: sized from the scene)")  # fmt: skip
+    p.add_argument("--njmax", type=positive_int, default=None,
+                   help="constraint rows per world (default: sized from the scene)")  # fmt: skip
     p.add_argument("--compare-object-collision", action="store_true",
                    help="also time each carry scene with the object colliding with the floor only")  # fmt: skip
     p.add_argument("--policy", default=None,
@@ -231,11 +234,6 @@ def main(argv: list[str] | None = None) -> list[dict]:
         p.error("--policy drives the stage-1 env: pass --objects none with it")
     if args.kernels and not args.device.startswith("cuda"):
         p.error("--kernels times kernels with CUDA activity timing: pass --device cuda with it")
-    for name in ("nconmax", "njmax"):
-        if getattr(args, name) is not None and getattr(args, name) < 1:
-            p.error(f"--{name} must be at least 1, got {getattr(args, name)}")
-    if min(args.solver_iterations) < 1:
-        p.error(f"--solver-iterations must be at least 1, got {min(args.solver_iterations)}")
     args.buffers = {k: v for k, v in (("nconmax", args.nconmax), ("njmax", args.njmax)) if v is not None}
     wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     if args.fuzz:

@@ -2,7 +2,9 @@
 help that keeps the module docstring's lines and names each option's default."""
 
 import argparse
+import math
 import sys
+from collections.abc import Callable
 from typing import Any, NoReturn
 
 
@@ -30,3 +32,27 @@ class OneLineParser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         print(f"error: {message} (see {self.prog} --help)", file=sys.stderr)
         sys.exit(2)
+
+
+def _bounded(kind: type, above_zero: bool) -> Callable[[str], Any]:
+    """An argparse type: a finite `kind` above 0 (`above_zero`) or at least 0."""
+
+    bound = ("at least 1" if kind is int else "above 0") if above_zero else "at least 0"
+    bound = bound if kind is int else f"finite and {bound}"
+
+    def parse(text: str) -> Any:
+        value = kind(text)
+        if not (math.isfinite(value) and (value > 0 if above_zero else value >= 0)):
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {text}")
+        return value
+
+    parse.__name__ = f"{'positive' if above_zero else 'non-negative'} {kind.__name__}"  # argparse's "invalid ... value"
+    return parse
+
+
+positive_int = _bounded(int, above_zero=True)
+"""A world count, a step count."""
+nonnegative_int = _bounded(int, above_zero=False)
+positive_float = _bounded(float, above_zero=True)
+"""A duration, a force."""
+nonnegative_float = _bounded(float, above_zero=False)

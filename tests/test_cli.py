@@ -1,10 +1,11 @@
 """cola_warp.cli: every command line's help names its options' defaults; argument errors are one line."""
 
+import argparse
 import importlib
 
 import pytest
 
-from cola_warp.cli import OneLineParser
+from cola_warp.cli import OneLineParser, nonnegative_float, nonnegative_int, positive_float, positive_int
 
 
 def test_help_names_each_default_once():
@@ -45,3 +46,40 @@ def test_every_option_has_a_help(module):
                 stack.extend(action._name_parser_map.values())
             elif action.dest != "help":
                 assert action.help, f"{module} {p.prog}: {action.option_strings or action.dest} has no help"
+
+
+def test_bounded_types_take_what_they_name_and_refuse_the_rest():
+    assert positive_int("3") == 3 and nonnegative_int("0") == 0
+    assert positive_float("0.5") == 0.5 and nonnegative_float("0") == 0.0
+    for parse, bad in ((positive_int, "0"), (nonnegative_int, "-1"), (positive_float, "0"), (positive_float, "nan"),
+                       (positive_float, "inf"), (nonnegative_float, "-0.1"), (nonnegative_float, "nan")):  # fmt: skip
+        with pytest.raises(argparse.ArgumentTypeError):
+            parse(bad)
+    with pytest.raises(ValueError):
+        positive_int("1.5")
+
+
+@pytest.mark.parametrize(
+    ("module", "argv", "said"),
+    [
+        ("cola_warp.bench", ["--num-worlds", "0"], "argument --num-worlds: must be at least 1, got 0"),
+        ("cola_warp.bench", ["--steps", "-5"], "argument --steps: must be at least 1, got -5"),
+        ("cola_warp.bench", ["--objects", "chair"], "argument --objects: invalid choice: 'chair'"),
+        ("cola_warp.bench", ["--terrain", "moon"], "argument --terrain: invalid choice: 'moon'"),
+        ("cola_warp.eval.__main__", ["carry", "--policy", "a=x", "--seconds", "-1"], "must be finite and above 0"),
+        ("cola_warp.eval.__main__", ["wbc", "--seconds", "0"], "argument --seconds: must be finite and above 0"),
+        ("cola_warp.eval.__main__", ["sweep", "--policy", "a=x", "--max-force", "nan"], "argument --max-force"),
+        ("cola_warp.eval.__main__", ["wbc", "--num-envs", "0"], "argument --num-envs: must be at least 1"),
+        ("cola_warp.viz.cli", ["--seconds", "-1"], "argument --seconds: must be finite and at least 0, got -1"),
+        ("cola_warp.viz.cli", ["--num-worlds", "0"], "argument --num-worlds: must be at least 1"),
+        ("cola_warp.train.__main__", ["replay", "--onnx", "x", "--seconds", "0"], "argument --seconds"),
+        ("cola_warp.train.__main__", ["wbc", "--rrd-every", "-2"], "argument --rrd-every: must be at least 0"),
+    ],
+)
+def test_every_cli_refuses_counts_and_durations_out_of_range(module, argv, said, capsys):
+    """Before any env is built: a zero world count, a negative step count, an unknown scene or a rollout of no
+    length is one line on stderr and exit code 2, not a traceback or a table of zeros."""
+    with pytest.raises(SystemExit) as exit_:
+        importlib.import_module(module).main(argv)
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and said in err and err.count("\n") == 1

@@ -17,7 +17,7 @@ import numpy as np
 import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
-from cola_warp.cli import OneLineParser
+from cola_warp.cli import OneLineParser, positive_float, positive_int
 from cola_warp.eval import carry, curves, sweeps
 from cola_warp.eval.wbc import (
     PROBE_COMMANDS,
@@ -37,7 +37,7 @@ def _parser() -> OneLineParser:
     w = sub.add_parser("wbc", help="stage-1 command tracking and survival, against a robot that stands still")
     w.add_argument("--checkpoint", default=None,
                    help="WBC rsl-rl checkpoint (.pt) or its ONNX export (default: the shipped policy)")  # fmt: skip
-    w.add_argument("--seconds", type=float, default=None, help="default: one episode (20 s)")
+    w.add_argument("--seconds", type=positive_float, default=None, help="default: one episode (20 s)")
     w.add_argument("--probe", action="store_true",
                    help="also hold a few fixed commands for 5 s each: velocity, single stance, foot lift")  # fmt: skip
     c = sub.add_parser("carry", help="the paper's carry table over the fixed scenario set")
@@ -49,12 +49,12 @@ def _parser() -> OneLineParser:
     c.add_argument("--masses", nargs="+", choices=list(carry.MASSES), default=list(carry.MASSES),
                    help="object mass: nominal (inside the training range) or heavy (outside it)")  # fmt: skip
     c.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3], help="one run of every scenario per seed")
-    c.add_argument("--seconds", type=float, default=20.0, help="episode length, s")
+    c.add_argument("--seconds", type=positive_float, default=20.0, help="episode length, s")
     c.add_argument("--by-scenario", action="store_true", help="also a row per scenario")
     s = sub.add_parser("sweep", help="force-ramp and vertical compliance sweeps, as PNG plots")
     s.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
     s.add_argument("--out", default="sweeps", help="folder for force_ramp.png and vertical.png")
-    s.add_argument("--max-force", type=float, default=40.0, help="force at the end of the 10 s ramp, N")
+    s.add_argument("--max-force", type=positive_float, default=40.0, help="force at the end of the 10 s ramp, N")
     s.add_argument("--rrd", default=None, help="also write both sweeps as Rerun time series to this .rrd")
     s.add_argument("--object", choices=[*OBJECTS, "none"], default="box",
                    help="what the robot carries, its far end held by a passive human (none: alone)")  # fmt: skip
@@ -62,9 +62,9 @@ def _parser() -> OneLineParser:
     lc.add_argument("--run", action="append", required=True, metavar="NAME=PATH",
                     help="a run folder or its progress.jsonl; repeat for every run")  # fmt: skip
     lc.add_argument("--out", default="curves.png", help="the PNG to write")
-    lc.add_argument("--smooth", type=int, default=20, help="trailing mean over this many iterations")
+    lc.add_argument("--smooth", type=positive_int, default=20, help="trailing mean over this many iterations")
     for sp in (w, c, s):
-        sp.add_argument("--num-envs", type=int, default=1024 if sp is not s else 16,
+        sp.add_argument("--num-envs", type=positive_int, default=1024 if sp is not s else 16,
                         help="worlds" + (" per scenario and seed" if sp is c else ""))  # fmt: skip
         sp.add_argument("--device", default="cpu", help='warp device: "cpu", "cuda" or "cuda:N"')
         if sp is not c:  # carry has --seeds
@@ -83,18 +83,23 @@ def _progress(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def _name_and_path(spec: str, option: str) -> tuple[str, str]:
-    name, sep, path = spec.partition("=")
-    if not sep or not name or not path:
-        raise ValueError(f"{option} {spec!r} is not NAME=PATH")
-    return name, path
+def _paths(specs: list[str], option: str) -> dict[str, str]:
+    """NAME=PATH specs -> {name: path}, each name once (a table or plot has one row or line a name)."""
+    out = {}
+    for spec in specs:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"{option} {spec!r} is not NAME=PATH")
+        if name in out:
+            raise ValueError(f"{option} {name} is given twice: name each once")
+        out[name] = path
+    return out
 
 
 def _named(specs: list[str]) -> dict[str, tuple[str, dict]]:
     """NAME=PATH specs -> {name: (path, the layout recorded in it)}, each file read once."""
     out = {}
-    for spec in specs:
-        name, path = _name_and_path(spec, "--policy")
+    for name, path in _paths(specs, "--policy").items():
         if not Path(path).is_file():
             raise ValueError(f"--policy {name}: no file at {path}")
         layout = checkpoint_layout(path)
@@ -114,10 +119,6 @@ def _loader(path: str, stage: str):
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     wp.config.log_level = wp.LOG_WARNING
-    if getattr(args, "num_envs", 1) < 1:
-        return _fail("--num-envs must be at least 1")
-    if getattr(args, "smooth", 1) < 1:
-        return _fail("--smooth must be at least 1")
     try:
         if args.command == "curves":
             return _curves(args)
@@ -222,7 +223,7 @@ def _sweep(args) -> int:
 
 
 def _curves(args) -> int:
-    runs = {name: curves.read_progress(path) for name, path in (_name_and_path(s, "--run") for s in args.run)}
+    runs = {name: curves.read_progress(path) for name, path in _paths(args.run, "--run").items()}
     plotted = curves.plot_curves(runs, args.out, args.smooth)
     for name, run in runs.items():
         last = {k: run[k][np.isfinite(run[k])][-1] for k in plotted if k in run and np.isfinite(run[k]).any()}

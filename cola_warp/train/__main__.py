@@ -12,7 +12,7 @@ from pathlib import Path
 import warp as wp
 
 from cola_warp.assets.scene import TERRAINS
-from cola_warp.cli import OneLineParser
+from cola_warp.cli import OneLineParser, nonnegative_int, positive_float
 from cola_warp.train.stages import BASELINES, LR_SCHEDULES, STAGES, STUDENT_INITS, TrainArgs
 
 
@@ -75,13 +75,12 @@ def _parser() -> argparse.ArgumentParser:
         )
         s.add_argument("--torch-compile", default=None, help="rsl-rl torch_compile_mode")
         s.add_argument("--no-tf32", dest="tf32", action="store_false", help="full-precision float32 matmuls on CUDA")
-        s.add_argument(
-            "--rrd-every", type=int, default=0, help="log world 0's rollout to an .rrd every N iterations (0: never)"
-        )
-        s.add_argument("--rrd-seconds", type=float, default=4.0, help="length of those rollouts, s")
+        s.add_argument("--rrd-every", type=nonnegative_int, default=0,
+                       help="log world 0's rollout to an .rrd every N iterations (0: never)")  # fmt: skip
+        s.add_argument("--rrd-seconds", type=positive_float, default=4.0, help="length of those rollouts, s")
     r = sub.add_parser("replay", help="sim-to-sim: the exported policy in native MuJoCo vs the MJWarp rollout")
     r.add_argument("--onnx", required=True, help="exported policy.onnx (WBC or student)")
-    r.add_argument("--seconds", type=float, default=1.0, help="simulated seconds to replay")
+    r.add_argument("--seconds", type=positive_float, default=1.0, help="simulated seconds to replay")
     r.add_argument("--seed", type=int, default=0, help="seed of the start state")
     sl = sub.add_parser("slim", help="copy a checkpoint without its optimizer moments (the form kept in git)")
     sl.add_argument("checkpoint", help="a run's model_<it>.pt")

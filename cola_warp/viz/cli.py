@@ -9,7 +9,7 @@ import warp as wp
 
 from cola_warp.assets.objects import OBJECTS
 from cola_warp.assets.scene import TERRAINS
-from cola_warp.cli import OneLineParser
+from cola_warp.cli import OneLineParser, nonnegative_float, positive_int
 from cola_warp.tasks import ColaEnv
 from cola_warp.tasks.config import STAGES
 from cola_warp.viz.policy import PolicyError, checkpoint_layout, load_policy
@@ -33,8 +33,8 @@ def parser() -> argparse.ArgumentParser:
                    help="goal hidden or given (default leader, or the checkpoint's)")  # fmt: skip
     p.add_argument("--terrain", choices=TERRAINS, default="flat",
                    help="flat, slope (carry eval), or tiled: tiles, pyramid, rough, waves")  # fmt: skip
-    p.add_argument("--num-worlds", type=int, default=2, help="worlds simulated and logged")
-    p.add_argument("--seconds", type=float, default=5.0, help="simulated seconds to roll out")
+    p.add_argument("--num-worlds", type=positive_int, default=2, help="worlds simulated and logged")
+    p.add_argument("--seconds", type=nonnegative_float, default=5.0, help="simulated seconds to roll out")
     p.add_argument("--device", default="cpu", help='warp device: "cpu", "cuda" or "cuda:N"')
     p.add_argument("--seed", type=int, default=0, help="seed of the worlds' draws")
     p.add_argument("--save", metavar="RUN.rrd", help="write a recording instead of streaming to a viewer")
@@ -42,7 +42,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT, help="web viewer's HTTP port")
     p.add_argument("--grpc-port", type=int, default=DEFAULT_GRPC_PORT, help="Rerun's data port for the web viewer")
     p.add_argument("--realtime", action="store_true", help="pace the rollout to simulated time")
-    p.add_argument("--serve-seconds", type=float, default=None,
+    p.add_argument("--serve-seconds", type=nonnegative_float, default=None,
                    help="web viewer: keep serving this long after the rollout (default: until Ctrl-C)")  # fmt: skip
     return p
 
@@ -72,8 +72,6 @@ def _keep_serving(seconds: float | None) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Runs the CLI; returns the exit code (2 with a one-line error for bad arguments or checkpoints)."""
     args = parser().parse_args(argv)
-    if args.num_worlds < 1 or args.seconds < 0:
-        return _fail("--num-worlds must be at least 1 and --seconds not negative")
     _quiet_warp()
     try:
         # a training checkpoint knows its stage, mode and history: the env is built to match it
