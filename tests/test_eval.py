@@ -435,14 +435,16 @@ def test_carry_cli_names_a_missing_or_foreign_policy_file(tmp_path, capsys):
     assert "no layout recorded" in capsys.readouterr().err
 
 
-def test_eval_cli_refuses_a_name_given_twice_and_a_rollout_shorter_than_a_step(tmp_path, capsys):
-    """Two policies under one name would share a row (the second replacing the first); a rollout shorter than one
-    control step measures nothing, so its table would read zeros."""
+def test_eval_cli_refuses_a_name_or_seed_given_twice_and_a_rollout_shorter_than_a_step(tmp_path, capsys):
+    """Two policies under one name would share a row (the second replacing the first), a repeated seed would
+    narrow the spread, and a rollout shorter than one control step measures nothing (its table would read zeros)."""
     onnx = Path(__file__).resolve().parent.parent / "cola_warp" / "policies" / "student_leader.onnx"
     assert main(["carry", "--policy", f"a={onnx}", "--policy", f"a={onnx}", "--seconds", "0.1"]) == 2
     assert "--policy a is given twice" in capsys.readouterr().err
     assert main(["curves", "--run", f"r={tmp_path}", "--run", f"r={tmp_path}"]) == 2
     assert "--run r is given twice" in capsys.readouterr().err
+    assert main(["carry", "--policy", f"a={onnx}", "--seeds", "1", "2", "1"]) == 2
+    assert "--seeds 1 2 1 repeats a seed" in capsys.readouterr().err
     case = carry.Scenario("box", "leader", "flat", "nominal")
     env = carry.carry_env(case, "student", 1, "cpu", 1, 10)
     with pytest.raises(ValueError, match="shorter than one control step"):

@@ -177,6 +177,8 @@ def _probe(args, history: int | None, policy: Policy) -> dict:
 
 
 def _carry(args) -> int:
+    if len(set(args.seeds)) < len(args.seeds):
+        return _fail(f"--seeds {' '.join(map(str, args.seeds))} repeats a seed: the spread is over distinct seeds")
     named = _named(args.policy)
     stage = {n: carry.env_stage(lay["stage"]) for n, (_, lay) in named.items()}
     cases = carry.scenarios(tuple(args.objects), tuple(args.modes), tuple(args.terrains), tuple(args.masses))
