@@ -36,9 +36,10 @@ class OneLineParser(argparse.ArgumentParser):
 
 def _bounded(kind: type, above_zero: bool) -> Callable[[str], Any]:
     """An argparse type: a finite `kind` above 0 (`above_zero`) or at least 0."""
-
-    bound = ("at least 1" if kind is int else "above 0") if above_zero else "at least 0"
-    bound = bound if kind is int else f"finite and {bound}"
+    if kind is int:
+        bound = "at least 1" if above_zero else "at least 0"
+    else:
+        bound = "finite and above 0" if above_zero else "finite and at least 0"
 
     def parse(text: str) -> Any:
         value = kind(text)
