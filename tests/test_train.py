@@ -461,6 +461,8 @@ def test_replay_tracks_the_mjwarp_rollout(chain, tmp_path, capsys):
     assert s["joint_rmse"] < 0.05 and s["final_base_pos_err"] < 0.05
     assert main(["replay", "--onnx", str(tmp_path / "policy.onnx"), "--seconds", "0.2"]) == 0
     assert "sim-to-sim over 10 policy steps" in capsys.readouterr().out
+    assert main(["replay", "--onnx", str(tmp_path / "policy.onnx"), "--seconds", "0.005"]) == 2
+    assert "shorter than one control step (0.02 s)" in capsys.readouterr().err
 
 
 def test_replay_refuses_privileged_policies(chain, tmp_path, capsys):
