@@ -26,7 +26,6 @@ import torch
 
 from cola_warp.assets.objects import OBJECTS
 from cola_warp.assets.scene import Scene
-from cola_warp.eval import control_steps
 from cola_warp.tasks.config import RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
@@ -81,7 +80,7 @@ def carry_env(s: Scenario, stage: str, num_envs: int, device: str, seed: int, hi
 @torch.inference_mode()
 def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, float]:
     """One rollout of every world from a fresh reset; see the module docstring."""
-    steps = control_steps(seconds, env.dt)
+    steps = env.rollout_steps(seconds)
     obs = env.reset()
     dev = env.torch_device
     alive = torch.ones(env.num_envs, dtype=torch.bool, device=dev)

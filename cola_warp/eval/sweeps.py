@@ -88,7 +88,7 @@ def run(env: ColaEnv, policy: Policy, seconds: float, force_at) -> Trace:
     """Steps for `seconds`, the palm force at time t being `force_at(t)` (a 3-vector, world frame)."""
     obs = env.reset()
     rows = []
-    for k in range(int(round(seconds / env.dt))):
+    for k in range(env.rollout_steps(seconds)):
         t = k * env.dt
         f = torch.as_tensor(np.asarray(force_at(t), dtype=np.float32), device=env.torch_device)
         _push(env, f.expand(env.num_envs, 3))

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from cola_warp.eval import control_steps
 from cola_warp.tasks.config import CommandConfig, PushConfig, RandomizationConfig, ResetConfig, stage_config
 from cola_warp.tasks.env import ColaEnv
 from cola_warp.viz.policy import Policy
@@ -99,7 +98,7 @@ def probe_commands(command: tuple[float, float, float]) -> CommandConfig:
 @torch.inference_mode()
 def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float = 1.0) -> GaitProbe:
     """Rolls every world for `seconds` from a fresh reset under the env's (fixed) command; see `GaitProbe`."""
-    steps, first = control_steps(seconds, env.dt), int(round(settle / env.dt))
+    steps, first = env.rollout_steps(seconds), int(round(settle / env.dt))
     obs = env.reset()
     alive = torch.ones(env.num_envs, dtype=torch.bool, device=env.torch_device)
     vel = torch.zeros(3, device=env.torch_device)
@@ -127,7 +126,7 @@ def gait_probe(env: ColaEnv, policy: Policy, seconds: float = 5.0, settle: float
 @torch.inference_mode()
 def evaluate_tracking(env: ColaEnv, policy: Policy, seconds: float | None = None) -> TrackingResult:
     """Rolls every world for `seconds` (default one episode) from a fresh reset; see the module docstring."""
-    steps = env.max_episode_length if seconds is None else control_steps(seconds, env.dt)
+    steps = env.max_episode_length if seconds is None else env.rollout_steps(seconds)
     obs = env.reset()
     alive = torch.ones(env.num_envs, dtype=torch.bool, device=env.torch_device)
     sums = torch.zeros(3, device=env.torch_device)

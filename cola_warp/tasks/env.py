@@ -603,6 +603,14 @@ class ColaEnv:
         self._cur = nxt
         return self.obs, self.t_reward, self.world.reset_mask_t, self.extras()
 
+    def rollout_steps(self, seconds: float) -> int:
+        """`seconds` as a count of control steps; at least one, since a shorter rollout measures nothing (an
+        evaluation of it would read zeros)."""
+        steps = int(round(seconds / self.dt))
+        if steps < 1:
+            raise ValueError(f"a rollout of {seconds:g} s is shorter than one control step ({self.dt:g} s)")
+        return steps
+
     @property
     def obs(self) -> TensorDict:
         """The observation groups of the last step (or reset), as device tensors."""

@@ -67,9 +67,7 @@ def replay(onnx_path: str | Path, seconds: float = 1.0, seed: int = 0, device: s
                        seed=seed, resets=ResetConfig(joint_noise=0.05, randomize_object=False),
                        randomization=RandomizationConfig.off())  # fmt: skip
     env = ColaEnv(cfg)
-    steps = int(round(seconds / env.dt))
-    if steps < 1:
-        raise ValueError(f"a replay of {seconds:g} s is shorter than one control step ({env.dt:g} s)")
+    steps = env.rollout_steps(seconds)
     sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     act = lambda x: sess.run(None, {"obs": x[None]})[0][0]  # noqa: E731
     m = mujoco.MjModel.from_xml_string(env.scene.xml)
