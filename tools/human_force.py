@@ -64,7 +64,7 @@ def force_terms(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, float
     sums, count = torch.zeros(len(STEP_TERMS), device=dev), torch.zeros((), device=dev)
     along, walking = torch.zeros((), device=dev), torch.zeros((), device=dev)
     prev_vel = env.t_carry_com_vel[:, :2].clone()
-    for _ in range(int(round(seconds / env.dt))):
+    for _ in range(env.rollout_steps(seconds)):
         obs, _, done, _ = env.step(policy(obs))
         ended = done.bool() & ~env.t_truncated.bool() & alive
         alive &= ~ended
