@@ -253,3 +253,38 @@ def test_the_shipped_stage1_policy_fits_todays_model() -> None:
     jit = torch.jit.load(str(path.with_suffix(".pt")))
     torch.testing.assert_close(actions, jit(env.obs["policy"]), atol=1e-5, rtol=1e-5)
     assert torch.isfinite(actions).all() and actions.abs().max() > 0.01
+
+
+def test_heading_is_the_yaw_of_mujocos_rotation_matrix() -> None:
+    """heading() of random unit quaternions equals atan2 of the rotated x axis, read from MuJoCo's own matrix."""
+    import mujoco
+
+    from cola_warp.viz.snapshot import heading
+
+    rng = np.random.default_rng(2)
+    for q in rng.normal(size=(20, 4)):
+        q /= np.linalg.norm(q)
+        mat = np.zeros(9)
+        mujoco.mju_quat2Mat(mat, q)
+        assert heading(q) == pytest.approx(np.arctan2(mat[3], mat[0]), abs=1e-9)
+
+
+def test_rollout_filmstrip_renders_frames_that_move(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """--rollout writes one frame per time, side by side, and the frames differ (the carry moves); it renders
+    headless without MUJOCO_GL set; a bad policy path or frame time is a one-line error."""
+    from PIL import Image
+
+    from cola_warp.viz import snapshot
+
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY")}
+    cmd = [sys.executable, "-m", "cola_warp.viz.snapshot", "--out", str(tmp_path), "--rollout", "--times", "0.1", "0.6"]
+    subprocess.run(cmd, env=env, check=True, capture_output=True, timeout=600)  # mujoco picks its GL at import
+    strip = np.asarray(Image.open(tmp_path / "teacher_leader_box.png"))
+    assert strip.shape == (360, 720, 3)
+    first, second = strip[:, :360].astype(int), strip[:, 360:].astype(int)
+    assert first.std() > 10 and np.abs(first - second).mean() > 0.5
+    for bad, says in ((["--rollout", str(tmp_path / "none.onnx")], "does not exist"), (["--times", "0"], "above 0")):
+        with pytest.raises(SystemExit) as exit_:
+            snapshot.main(["--out", str(tmp_path), *bad])
+        assert exit_.value.code == 2
+        assert says in capsys.readouterr().err

@@ -1,16 +1,23 @@
 """`python -m cola_warp.viz.snapshot --out docs/`: a PNG of each object held in the carry keyframe (side and front
-views) and one of the tiled terrain, rendered headless by MuJoCo (MUJOCO_GL=egl without a display), every geom
-group shown."""
+views) and one of the tiled terrain; with `--rollout`, a filmstrip of a carry policy's rollout instead. Rendered
+headless by MuJoCo (MUJOCO_GL=egl without a display), every geom group shown."""
 
+import math
 import os
+import sys
+from collections.abc import Sequence
 from pathlib import Path
 
-import mujoco
-import numpy as np
+if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # read once, when mujoco is first imported
 
-from cola_warp.assets.objects import OBJECTS
-from cola_warp.assets.scene import SceneConfig, build_scene
-from cola_warp.cli import OneLineParser
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from cola_warp.assets.objects import OBJECTS  # noqa: E402
+from cola_warp.assets.scene import SceneConfig, build_scene  # noqa: E402
+from cola_warp.cli import OneLineParser, positive_float  # noqa: E402
 
 
 def render_keyframe(obj: str, width: int = 480, height: int = 360) -> np.ndarray:
@@ -53,15 +60,82 @@ def render_terrain(levels: int = 6, width: int = 640, height: int = 480) -> np.n
         return r.render()
 
 
+def heading(quat_wxyz: np.ndarray) -> float:
+    """Yaw (rad) of a body's orientation quaternion (w, x, y, z)."""
+    w, x, y, z = quat_wxyz
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def render_rollout(policy: str | Path | None, obj: str = "box", mode: str = "leader", seed: int = 1,
+                   times: Sequence[float] = (1, 2, 3, 4, 5, 6), width: int = 360,
+                   height: int = 360) -> np.ndarray:  # fmt: skip
+    """(height, len(times) * width, 3) RGB: world 0 of `eval carry`'s flat nominal scenario of `obj` under a
+    teacher-stage `policy` (None: the shipped one) at each of `times` (s), seen from the robot's left, the camera
+    turning with its heading."""
+    from cola_warp.eval.carry import Scenario, carry_env
+    from cola_warp.viz.policy import load_policy
+
+    if not times or min(times) <= 0:
+        raise ValueError(f"frame times {list(times)} must be positive seconds")
+    env = carry_env(Scenario(obj, mode, "flat", "nominal"), "teacher", 1, "cpu", seed, None)
+    act, _ = load_policy(policy, env, "teacher")
+    frame_at = {max(1, round(t / env.dt)) for t in times}
+    m = env.scene.model
+    d = mujoco.MjData(m)
+    opt = mujoco.MjvOption()
+    opt.geomgroup[:] = 1
+    cam = mujoco.MjvCamera()
+    cam.distance, cam.elevation = 2.6, -10.0
+    frames, obs = [], env.reset()
+    with torch.inference_mode(), mujoco.Renderer(m, height, width) as r:
+        for k in range(1, max(frame_at) + 1):
+            obs = env.step(act(obs))[0]
+            if k not in frame_at:
+                continue
+            d.qpos[:] = env.world.qpos[0].cpu().numpy()
+            mujoco.mj_forward(m, d)
+            yaw = heading(d.qpos[3:7])
+            ahead = np.array([math.cos(yaw), math.sin(yaw)])
+            cam.lookat[:] = [*(d.qpos[:2] + 0.5 * ahead), 0.5]
+            cam.azimuth = math.degrees(yaw) + 90.0
+            r.update_scene(d, cam, opt)
+            frames.append(r.render())
+    return np.hstack(frames)
+
+
 def main(argv: list[str] | None = None) -> None:
     p = OneLineParser(prog="python -m cola_warp.viz.snapshot", description=__doc__)
-    p.add_argument("--out", default="docs", help="folder for keyframe_<object>.png")
+    p.add_argument("--out", default="docs", help="folder for the PNGs")
+    p.add_argument("--rollout", nargs="?", const="shipped", default=None, metavar="POLICY",
+                   help="a filmstrip of a teacher-stage policy's rollout (.onnx or .pt; bare: the shipped teacher) "
+                        "to <out>/<policy stem>_<object>.png, instead of the keyframes")  # fmt: skip
+    p.add_argument("--object", default="box", choices=list(OBJECTS), help="--rollout's object")
+    p.add_argument("--mode", default="leader", choices=["leader", "follower"], help="--rollout's mode")
+    p.add_argument("--seed", type=int, default=1, help="--rollout's seed (as in eval carry)")
+    p.add_argument(
+        "--times", type=positive_float, nargs="+", default=[1, 2, 3, 4, 5, 6], help="--rollout's frame times, s"
+    )
     args = p.parse_args(argv)
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    import warp as wp
     from PIL import Image
+
+    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
+
+    from cola_warp.viz.policy import PolicyError
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if args.rollout is not None:
+        policy = None if args.rollout == "shipped" else Path(args.rollout)
+        stem = f"teacher_{args.mode}" if policy is None else policy.stem
+        path = out / f"{stem}_{args.object}.png"
+        try:
+            strip = render_rollout(policy, args.object, args.mode, args.seed, args.times)
+        except PolicyError as err:
+            p.error(str(err))
+        Image.fromarray(strip).save(path, optimize=True)
+        print(path)
+        return
     for obj in OBJECTS:
         path = out / f"keyframe_{obj}.png"
         Image.fromarray(render_keyframe(obj)).save(path, optimize=True)
