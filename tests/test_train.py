@@ -726,8 +726,8 @@ def test_action_std_is_capped(chain, tmp_path, capsys):
 
 def test_export_of_a_slim_stage1_checkpoint_reads_its_recorded_layout(chain, tmp_path, capsys):
     """A slim stage-1 checkpoint away from its run folder (the form kept in git) exports from the layout recorded
-    in it, and its ONNX gives the actor's actions; a carry stage's still needs the run folder; a name must be a
-    file stem."""
+    in it, and its ONNX gives the actor's actions; a carry stage's still needs the run folder, and a base that
+    is still where its config.json says; a name must be a file stem."""
     import onnxruntime as ort
 
     from cola_warp.eval.wbc import wbc_env
@@ -749,6 +749,11 @@ def test_export_of_a_slim_stage1_checkpoint_reads_its_recorded_layout(chain, tmp
     capsys.readouterr()
     assert main(["export", str(teacher), "--out", str(tmp_path / "out")]) == 2
     assert "run folder" in capsys.readouterr().err
+    config = json.loads((latest(chain["teacher"]).parent / "config.json").read_text())
+    config["args"]["base"] = str(tmp_path / "moved" / "wbc.pt")
+    (teacher.parent / "config.json").write_text(json.dumps(config))
+    assert main(["export", str(teacher), "--out", str(tmp_path / "out")]) == 2
+    assert "set args.base" in capsys.readouterr().err
     assert main(["export", str(slim), "--out", str(tmp_path / "out"), "--name", "a/b"]) == 2
     assert "file stem" in capsys.readouterr().err
 

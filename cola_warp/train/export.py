@@ -19,6 +19,10 @@ def _args_of(checkpoint: Path, ckpt: dict) -> TrainArgs:
     one_cpu_world = {"num_envs": 1, "device": "cpu"}
     if cfg.exists():
         saved = json.loads(cfg.read_text())["args"]
+        if saved.get("base") and not Path(saved["base"]).exists():
+            raise FileNotFoundError(f"{cfg} names the base checkpoint {saved['base']}, which is gone: the network is "
+                                    "built from it before the checkpoint's own weights replace its, so any copy of "
+                                    "that stage's checkpoint will do; set args.base there to one")  # fmt: skip
         known = {f.name for f in fields(TrainArgs)}
         return TrainArgs(**{k: v for k, v in saved.items() if k in known} | one_cpu_world)
     layout = ckpt["infos"]["layout"]
