@@ -17,12 +17,17 @@ from cola_warp.viz.policy import load_policy, zero_policy
 WBC = Path(__file__).resolve().parent.parent / "checkpoints" / "wbc" / "latest.pt"
 
 
+def same(a: dict, b: dict) -> bool:
+    """Equal results, NaN (a metric with nothing to average) equal to NaN."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
 def test_carry_table_is_deterministic(capsys):
     cases = carry.scenarios(("box",), ("follower",), ("flat",), ("nominal", "heavy"))
     policies = {"zeros": zero_policy}
     run = lambda: carry.evaluate(policies, {"zeros": "student"}, cases, [1, 2], 2, 0.5, "cpu")  # noqa: E731
     first, second = run(), run()
-    assert first == second
+    assert same(first, second)
     table = carry.markdown(first, by_scenario=True)
     assert table.count("\n") == 1 + 1 + len(cases) and "Avg E.F." in table
     heavy = first["zeros"]["scenarios"]["box/follower/flat/heavy"]
@@ -39,6 +44,37 @@ def test_carry_eval_reports_each_rollout_as_it_ends():
     force = result["zeros"]["scenarios"]["box/follower/flat/heavy"]["interaction_force"][0]
     said = [float(line.split("Avg E.F. ")[1].split(" N")[0]) for line in lines[2:]]
     assert np.mean(said) == pytest.approx(force, abs=0.01)
+
+
+def test_carry_results_split_over_seeds_or_scenarios_merge_into_the_whole(tmp_path, capsys):
+    """Evaluations of seed 1 and seed 2 apart, pooled by merge (in memory, and from --json files by the CLI), equal
+    one evaluation of both seeds; so do the two scenarios run apart. A run found twice, a scenario short of a seed,
+    results without runs and an unreadable file are refused."""
+    cases = carry.scenarios(("box",), ("follower",), ("flat",), ("nominal", "heavy"))
+
+    def run(scenarios, seeds):
+        return carry.evaluate({"zeros": zero_policy}, {"zeros": "student"}, scenarios, seeds, 2, 0.2, "cpu")
+
+    whole, one, two = run(cases, [1, 2]), run(cases, [1]), run(cases, [2])
+    assert same(carry.merge([one, two]), whole)
+    assert whole["zeros"]["seeds"] == [1, 2] and set(whole["zeros"]["runs"][cases[0].name]) == {"1", "2"}
+    nominal, heavy = run(cases[:1], [1, 2]), run(cases[1:], [1, 2])
+    assert same(carry.merge([nominal, heavy]), whole)
+    paths = [tmp_path / "one.json", tmp_path / "two.json"]
+    for path, result in zip(paths, (one, two), strict=True):
+        path.write_text(json.dumps(result))
+    assert main(["merge", *map(str, paths), "--json", str(tmp_path / "all.json")]) == 0
+    assert same(json.loads((tmp_path / "all.json").read_text()), whole)
+    assert "2 scenarios x 2 seeds, pooled from 2 results" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="in two of the results"):
+        carry.merge([one, one])
+    with pytest.raises(ValueError, match="other scenarios on"):
+        carry.merge([nominal, run(cases[1:], [1])])
+    with pytest.raises(ValueError, match="no per-seed runs"):
+        carry.merge([{"zeros": {k: v for k, v in one["zeros"].items() if k != "runs"}}])
+    (tmp_path / "bad.json").write_text("| not json")
+    assert main(["merge", str(tmp_path / "bad.json")]) == 2
+    assert "not a readable carry --json result" in capsys.readouterr().err
 
 
 def test_carry_eval_reads_how_long_each_world_lived():

@@ -1,7 +1,8 @@
-"""`python -m cola_warp.eval {wbc,carry,sweep,curves}`: deterministic evaluation of trained policies.
+"""`python -m cola_warp.eval {wbc,carry,merge,sweep,curves}`: deterministic evaluation of trained policies.
 
 - wbc: stage-1 tracking errors and survival, beside a robot that stands still;
 - carry: the paper's table (Lin. Vel., Ang. Vel., Height Err., Avg E.F., falls, drops) over a fixed scenario set;
+- merge: the carry table over several carry --json results pooled (seeds or scenarios run apart);
 - sweep: the compliance sweeps (palm force ramp, upward palm forces), carrying an object or alone, as PNG plots;
 - curves: learning curves of training runs from their progress.jsonl, as one PNG.
 Policies are `NAME=PATH` (an rsl-rl checkpoint or its ONNX export; the layout recorded in it picks the env).
@@ -51,6 +52,10 @@ def _parser() -> OneLineParser:
     c.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3], help="one run of every scenario per seed")
     c.add_argument("--seconds", type=positive_float, default=20.0, help="episode length, s")
     c.add_argument("--by-scenario", action="store_true", help="also a row per scenario")
+    mg = sub.add_parser("merge", help="the carry table over several carry --json results pooled (seeds split)")
+    mg.add_argument("results", nargs="+", help="carry --json files of the same policies")
+    mg.add_argument("--by-scenario", action="store_true", help="also a row per scenario")
+    mg.add_argument("--json", default=None, help="also write the pooled result here")
     s = sub.add_parser("sweep", help="force-ramp and vertical compliance sweeps, as PNG plots")
     s.add_argument("--policy", action="append", required=True, metavar="NAME=PATH", help="repeat for every policy")
     s.add_argument("--out", default="sweeps", help="folder for force_ramp.png and vertical.png")
@@ -126,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             return _wbc(args)
         if args.command == "carry":
             return _carry(args)
+        if args.command == "merge":
+            return _merge(args)
         return _sweep(args)
     except (PolicyError, ValueError, RuntimeError) as err:
         return _fail(str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__)
@@ -189,6 +196,21 @@ def _carry(args) -> int:
     print(carry.markdown(results, args.by_scenario))
     print(f"{len(cases)} scenarios x {len(args.seeds)} seeds, {args.num_envs} worlds, {args.seconds:g} s, actor mean")
     _write(args.json, results)
+    return 0
+
+
+def _merge(args) -> int:
+    results = []
+    for path in args.results:
+        try:
+            results.append(json.loads(Path(path).read_text()))
+        except (OSError, json.JSONDecodeError) as err:
+            return _fail(f"{path} is not a readable carry --json result ({type(err).__name__})")
+    merged = carry.merge(results)
+    print(carry.markdown(merged, args.by_scenario))
+    shape = {len(r["scenarios"]): len(r["seeds"]) for r in merged.values()}
+    print(", ".join(f"{n} scenarios x {k} seeds" for n, k in shape.items()) + f", pooled from {len(results)} results")
+    _write(args.json, merged)
     return 0
 
 

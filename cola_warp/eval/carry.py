@@ -129,29 +129,57 @@ def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, 
              seeds: list[int], num_envs: int, seconds: float, device: str,
              history: dict[str, int | None] | None = None,
              progress: Callable[[str], None] | None = None) -> dict[str, dict]:  # fmt: skip
-    """{policy: {"scenarios": {name: {metric: (mean, std over seeds)}}, "overall": {metric: (mean, std over seeds of
-    the mean over scenarios)}}}; `policies` maps a
-    name to a loader that builds the policy for an env (the env is built per scenario and seed); `stage` is the
-    env stage each policy runs in (teacher: privileged groups; student/wbc: proprioception). `progress`, if given,
-    gets a line after each rollout."""
+    """{policy: `summarize` of its runs}; `policies` maps a name to a loader that builds the policy for an env (the
+    env is built per scenario and seed); `stage` is the env stage each policy runs in (teacher: privileged groups;
+    student/wbc: proprioception). `progress`, if given, gets a line after each rollout."""
     out = {}
     total, done, start = len(policies) * len(cases) * len(seeds), 0, time.perf_counter()
     for name, load in policies.items():
-        runs = {}  # scenario -> one result per seed
+        runs = {}  # scenario -> {seed: metrics}
         for case in cases:
-            runs[case.name] = []
+            runs[case.name] = {}
             for seed in seeds:
                 env = carry_env(case, stage[name], num_envs, device, seed, (history or {}).get(name))
-                runs[case.name].append(rollout_metrics(env, load(env), seconds))
+                r = runs[case.name][seed] = rollout_metrics(env, load(env), seconds)
                 done += 1
                 if progress is not None:
-                    r, spent = runs[case.name][-1], time.perf_counter() - start
+                    spent = time.perf_counter() - start
                     progress(f"[{done}/{total}] {name} {case.name} seed {seed}: Lin. Vel. {r['lin_vel_err']:.3f}, "
                              f"Avg E.F. {r['interaction_force']:.2f} N ({spent:.0f} s)")  # fmt: skip
-        per_case = {case: {m: _spread([r[m] for r in rs]) for m in METRICS} for case, rs in runs.items()}
-        per_seed = {m: [_spread([rs[i][m] for rs in runs.values()])[0] for i in range(len(seeds))] for m in METRICS}
-        out[name] = {"scenarios": per_case, "overall": {m: _spread(v) for m, v in per_seed.items()}}
+        out[name] = summarize(runs)
     return out
+
+
+def summarize(runs: dict[str, dict[int, dict[str, float]]]) -> dict:
+    """One policy's results from its runs {scenario: {seed: metrics}}, every scenario run on the same seeds:
+    {"scenarios": {name: {metric: (mean, std over seeds)}}, "overall": {metric: (mean, std over seeds of the mean
+    over scenarios)}, "seeds": [...], "runs": {name: {seed: metrics}}} (the runs, so that `merge` can pool them)."""
+    seeds = sorted(next(iter(runs.values())))
+    for case, by_seed in runs.items():
+        if sorted(by_seed) != seeds:
+            raise ValueError(f"{case} was run on seeds {sorted(by_seed)} and other scenarios on {seeds}: the "
+                             "overall spread needs every scenario on every seed")  # fmt: skip
+    per_case = {case: {m: _spread([r[s][m] for s in seeds]) for m in METRICS} for case, r in runs.items()}
+    per_seed = {m: [_spread([r[s][m] for r in runs.values()])[0] for s in seeds] for m in METRICS}
+    return {"scenarios": per_case, "overall": {m: _spread(v) for m, v in per_seed.items()}, "seeds": seeds,
+            "runs": {case: {str(s): r[s] for s in seeds} for case, r in runs.items()}}  # fmt: skip
+
+
+def merge(results: list[dict]) -> dict:
+    """Pools `evaluate` results read back from `--json` (seeds, or scenarios, split over several runs) into the
+    results of one evaluation over all of them; a policy's run of one scenario and seed found twice is refused."""
+    runs: dict[str, dict[str, dict[int, dict[str, float]]]] = {}
+    for result in results:
+        for name, res in result.items():
+            if "runs" not in res:
+                raise ValueError(f"{name}'s results hold no per-seed runs (written before they were kept): rerun it")
+            for case, by_seed in res["runs"].items():
+                pooled = runs.setdefault(name, {}).setdefault(case, {})
+                for seed, metrics in by_seed.items():
+                    if int(seed) in pooled:
+                        raise ValueError(f"{name} {case} seed {seed} is in two of the results: pool distinct runs")
+                    pooled[int(seed)] = metrics
+    return {name: summarize(r) for name, r in runs.items()}
 
 
 def _spread(values: list[float]) -> tuple[float, float]:
