@@ -84,8 +84,9 @@ def render_rollout(policy: str | Path | None, obj: str = "box", mode: str = "lea
     d = mujoco.MjData(m)
     opt = mujoco.MjvOption()
     opt.geomgroup[:] = 1
+    length = env.scene.objects[0].length  # frame the robot and the object up to the human's hands
     cam = mujoco.MjvCamera()
-    cam.distance, cam.elevation = 2.6, -10.0
+    cam.distance, cam.elevation = 2.3 + length / 2, -10.0
     frames, obs = [], env.reset()
     with torch.inference_mode(), mujoco.Renderer(m, height, width) as r:
         for k in range(1, max(frame_at) + 1):
@@ -96,7 +97,7 @@ def render_rollout(policy: str | Path | None, obj: str = "box", mode: str = "lea
             mujoco.mj_forward(m, d)
             yaw = heading(d.qpos[3:7])
             ahead = np.array([math.cos(yaw), math.sin(yaw)])
-            cam.lookat[:] = [*(d.qpos[:2] + 0.5 * ahead), 0.5]
+            cam.lookat[:] = [*(d.qpos[:2] + (0.2 + length / 2) * ahead), 0.5]
             cam.azimuth = math.degrees(yaw) + 90.0
             r.update_scene(d, cam, opt)
             frames.append(r.render())
