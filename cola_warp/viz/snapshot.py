@@ -120,10 +120,9 @@ def main(argv: list[str] | None = None) -> None:
     import warp as wp
     from PIL import Image
 
-    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
-
     from cola_warp.viz.policy import PolicyError
 
+    wp.config.log_level = wp.LOG_WARNING  # no per-module load lines
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.rollout is not None:
