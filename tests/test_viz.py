@@ -255,18 +255,23 @@ def test_the_shipped_stage1_policy_fits_todays_model() -> None:
     assert torch.isfinite(actions).all() and actions.abs().max() > 0.01
 
 
-def test_heading_is_the_yaw_of_mujocos_rotation_matrix() -> None:
-    """heading() of random unit quaternions equals atan2 of the rotated x axis, read from MuJoCo's own matrix."""
+def test_quat_yaw_is_the_yaw_of_mujocos_rotation_matrix() -> None:
+    """quat_yaw of random unit quaternions (the filmstrip camera's heading) equals atan2 of the rotated x axis, read
+    from MuJoCo's own matrix, one at a time and batched."""
     import mujoco
 
-    from cola_warp.viz.snapshot import heading
+    from cola_warp.viz.geometry import quat_yaw
 
     rng = np.random.default_rng(2)
-    for q in rng.normal(size=(20, 4)):
-        q /= np.linalg.norm(q)
+    quats = rng.normal(size=(20, 4))
+    quats /= np.linalg.norm(quats, axis=1, keepdims=True)
+    expected = []
+    for q in quats:
         mat = np.zeros(9)
         mujoco.mju_quat2Mat(mat, q)
-        assert heading(q) == pytest.approx(np.arctan2(mat[3], mat[0]), abs=1e-9)
+        expected.append(np.arctan2(mat[3], mat[0]))
+        assert float(quat_yaw(q)) == pytest.approx(expected[-1], abs=1e-9)
+    np.testing.assert_allclose(quat_yaw(quats), expected, atol=1e-9)
 
 
 def test_rollout_filmstrip_renders_frames_that_move(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -18,6 +18,14 @@ import torch  # noqa: E402
 from cola_warp.assets.objects import OBJECTS  # noqa: E402
 from cola_warp.assets.scene import SceneConfig, build_scene  # noqa: E402
 from cola_warp.cli import OneLineParser, positive_float  # noqa: E402
+from cola_warp.viz.geometry import quat_yaw  # noqa: E402
+
+
+def every_geom_group() -> mujoco.MjvOption:
+    """Scene options that show every geom group (collision geoms as well as visual ones)."""
+    opt = mujoco.MjvOption()
+    opt.geomgroup[:] = 1
+    return opt
 
 
 def render_keyframe(obj: str, width: int = 480, height: int = 360) -> np.ndarray:
@@ -27,8 +35,7 @@ def render_keyframe(obj: str, width: int = 480, height: int = 360) -> np.ndarray
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
     mujoco.mj_forward(m, d)
-    opt = mujoco.MjvOption()
-    opt.geomgroup[:] = 1
+    opt = every_geom_group()
     views = []
     with mujoco.Renderer(m, height, width) as r:
         for azimuth in (90.0, 145.0):
@@ -50,20 +57,13 @@ def render_terrain(levels: int = 6, width: int = 640, height: int = 480) -> np.n
     d.qpos[0:2] = grid.tile_center(levels - 1, grid.types.index("pyramid"))
     d.qpos[2] += grid.height_at(*d.qpos[:2])
     mujoco.mj_forward(m, d)
-    opt = mujoco.MjvOption()
-    opt.geomgroup[:] = 1
+    opt = every_geom_group()
     with mujoco.Renderer(m, height, width) as r:
         cam = mujoco.MjvCamera()
         cam.lookat[:] = [grid.tile_size * 1.5, grid.tile_size * levels / 2, 0.0]
         cam.distance, cam.azimuth, cam.elevation = 6 * grid.tile_size, 225.0, -35.0
         r.update_scene(d, cam, opt)
         return r.render()
-
-
-def heading(quat_wxyz: np.ndarray) -> float:
-    """Yaw (rad) of a body's orientation quaternion (w, x, y, z)."""
-    w, x, y, z = quat_wxyz
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def render_rollout(policy: str | Path | None, obj: str = "box", mode: str = "leader", seed: int = 1,
@@ -82,8 +82,7 @@ def render_rollout(policy: str | Path | None, obj: str = "box", mode: str = "lea
     frame_at = {max(1, round(t / env.dt)) for t in times}
     m = env.scene.model
     d = mujoco.MjData(m)
-    opt = mujoco.MjvOption()
-    opt.geomgroup[:] = 1
+    opt = every_geom_group()
     length = env.scene.objects[0].length  # frame the robot and the object up to the human's hands
     cam = mujoco.MjvCamera()
     cam.distance, cam.elevation = 2.3 + length / 2, -10.0
@@ -95,7 +94,7 @@ def render_rollout(policy: str | Path | None, obj: str = "box", mode: str = "lea
                 continue
             d.qpos[:] = env.world.qpos[0].cpu().numpy()
             mujoco.mj_forward(m, d)
-            yaw = heading(d.qpos[3:7])
+            yaw = float(quat_yaw(d.qpos[3:7]))
             ahead = np.array([math.cos(yaw), math.sin(yaw)])
             cam.lookat[:] = [*(d.qpos[:2] + (0.2 + length / 2) * ahead), 0.5]
             cam.azimuth = math.degrees(yaw) + 90.0
