@@ -368,7 +368,8 @@ def test_compute_rewards():
         if has_object:
             lag2 = ((v[:, :2] - applied[:, :2]) ** 2).sum(1)
             val["robot_lin_vel"], val["robot_lin_vel_fine"] = np.exp(-lag2 / 0.25), np.exp(-lag2 / 0.04)
-            val["robot_yaw_vel"] = np.exp(-((r["ang_vel"][:, 2] - applied[:, 2]) ** 2) / 0.25)
+            yaw_lag2 = (r["ang_vel"][:, 2] - applied[:, 2]) ** 2
+            val["robot_yaw_vel"], val["robot_yaw_vel_fine"] = np.exp(-yaw_lag2 / 0.25), np.exp(-yaw_lag2 / 0.04)
             cv = c["com_vel"]
             val["obj_lin_vel"] = np.exp(-np.linalg.norm(cv[:, :2] - applied[:, :2], axis=1))
             val["obj_yaw_vel"] = np.exp(-np.abs(c["ang_vel"][:, 2] - applied[:, 2]))

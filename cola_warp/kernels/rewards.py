@@ -18,7 +18,7 @@ NUM_TERMS = len(TERM)
 HEIGHT_DEADBAND = 0.02
 HEIGHT_SCALE = 0.0625  # (0.25)^2, the release's std of its height and EE terms
 TRACK_SCALE = 0.25  # (0.5)^2, the release's std of its velocity tracking
-TRACK_FINE_SCALE = 0.04  # (0.2)^2: the narrow kernel of track_lin_vel_fine and robot_lin_vel_fine
+TRACK_FINE_SCALE = 0.04  # (0.2)^2: the narrow kernel of track_lin_vel_fine, robot_lin_vel_fine and robot_yaw_vel_fine
 AIR_TIME_CAP = 0.4
 LANDING_AIR_TIME = 0.4  # short_swing's swing length, s: a swing this long or longer costs nothing at touchdown
 MOVING_COMMAND = 0.1  # |v_xy| + |w_z| of a command above this asks for steps (m/s and rad/s, as the release adds them)
@@ -43,6 +43,7 @@ KNEES_TOO_NEAR, KNEES_TOO_FAR = _S["knees_too_near"], _S["knees_too_far"]
 TORSO_ORIENTATION, FEET_YAW, ANKLE_ACTION_RATE = _S["torso_orientation"], _S["feet_yaw"], _S["ankle_action_rate"]
 ANKLE_LIMITS, JOINT_VEL_LIMITS = _S["ankle_limits"], _S["joint_vel_limits"]
 ROBOT_LIN_VEL, ROBOT_LIN_VEL_FINE, ROBOT_YAW_VEL = _S["robot_lin_vel"], _S["robot_lin_vel_fine"], _S["robot_yaw_vel"]
+ROBOT_YAW_VEL_FINE = _S["robot_yaw_vel_fine"]
 OBJ_LIN_VEL, OBJ_YAW_VEL, OBJ_Z_VEL = _S["obj_lin_vel"], _S["obj_yaw_vel"], _S["obj_z_vel"]
 END_HEIGHT, SUPPORT_FORCE = _S["end_height"], _S["support_force"]
 TermVector = wp.types.vector(length=NUM_TERMS, dtype=float)
@@ -207,7 +208,9 @@ def compute_rewards(
         lag2 = wp.dot(dv, dv)
         val[ROBOT_LIN_VEL] = wp.exp(-lag2 / TRACK_SCALE)
         val[ROBOT_LIN_VEL_FINE] = wp.exp(-lag2 / TRACK_FINE_SCALE)
-        val[ROBOT_YAW_VEL] = wp.exp(-((yaw_rate - applied[w, 2]) ** 2.0) / TRACK_SCALE)
+        yaw_lag2 = (yaw_rate - applied[w, 2]) ** 2.0
+        val[ROBOT_YAW_VEL] = wp.exp(-yaw_lag2 / TRACK_SCALE)
+        val[ROBOT_YAW_VEL_FINE] = wp.exp(-yaw_lag2 / TRACK_FINE_SCALE)
         cv = carry.com_vel[w]
         val[OBJ_LIN_VEL] = phi(wp.length(wp.vec2(cv[0] - applied[w, 0], cv[1] - applied[w, 1])))
         val[OBJ_YAW_VEL] = phi(carry.ang_vel[w][2] - applied[w, 2])

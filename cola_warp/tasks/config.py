@@ -154,6 +154,9 @@ class RewardWeights:
     robot_yaw_vel: float = 0.5
     """Carry: exp(-(w_z - w_applied)^2 / 0.25): the robot's yaw rate against the human's intended one (the
     release's carry-stage yaw-rate tracking, 0.5, std 0.5)."""
+    robot_yaw_vel_fine: float = 0.0
+    """Carry: exp(-(w_z - w_applied)^2 / 0.04) (off in the release's shape): the same narrow kernel on the yaw rate,
+    steepest at an error of 0.14 rad/s, where robot_yaw_vel still pays 93 % (the gait's 5 Hz yaw rhythm sits there)."""
     obj_lin_vel: float = 1.0
     """Carry: exp(-|v_com,xy - v_applied|): the object's centre of mass against the human's velocity (world)."""
     obj_yaw_vel: float = 1.0
@@ -178,8 +181,8 @@ class RewardWeights:
 WBC_ONLY = ("track_lin_vel", "track_ang_vel", "track_lin_vel_fine", "height_error", "height_tracking", "ee_position",
             "ee_orientation", "stand_still")  # fmt: skip
 """Terms that track the WBC's own command: off in the carry env, whose tracking terms track the human's intent."""
-CARRY_ONLY = ("robot_lin_vel", "robot_lin_vel_fine", "robot_yaw_vel", "obj_lin_vel", "obj_yaw_vel", "obj_z_vel",
-              "end_height", "support_force")  # fmt: skip
+CARRY_ONLY = ("robot_lin_vel", "robot_lin_vel_fine", "robot_yaw_vel", "robot_yaw_vel_fine", "obj_lin_vel",
+              "obj_yaw_vel", "obj_z_vel", "end_height", "support_force")  # fmt: skip
 
 
 @dataclass(frozen=True)
