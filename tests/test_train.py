@@ -306,6 +306,33 @@ def test_slim_student_leaves_its_teacher_to_the_base(chain, tmp_path, capsys):
     torch.testing.assert_close(slim_jit(x), full_jit(x), rtol=0, atol=0)
 
 
+def test_resumed_teacher_keeps_its_own_base_and_says_so(chain, tmp_path, capsys):
+    """The residual teacher's frozen stage-1 base is part of its checkpoint: a resume under another `--base` goes on
+    with the checkpoint's base (its residual was trained on it) and prints a line naming both; under the same
+    base it prints none."""
+    from cola_warp.train.checkpoints import read
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import TrainArgs
+
+    wbc = read(latest(chain["wbc"]))["actor_state_dict"]
+    args = TrainArgs(stage="teacher", num_envs=4, device="cpu", max_iterations=100, base=str(latest(chain["wbc"])))
+    runner, _ = build(args, None)
+    runner.load_resume(str(latest(chain["teacher"])))
+    assert "carries its own stage-1 base" not in capsys.readouterr().out
+
+    other = read(latest(chain["wbc"]))
+    other["actor_state_dict"]["mlp.0.bias"] = other["actor_state_dict"]["mlp.0.bias"] + 0.1
+    torch.save(other, tmp_path / "other_wbc.pt")
+    runner, _ = build(replace(args, base=str(tmp_path / "other_wbc.pt")), None)
+    built = runner.alg.actor.base.state_dict()["mlp.0.bias"]
+    torch.testing.assert_close(built, other["actor_state_dict"]["mlp.0.bias"])  # --base built the network
+    runner.load_resume(str(latest(chain["teacher"])))
+    out = capsys.readouterr().out
+    assert "carries its own stage-1 base" in out and "other_wbc.pt" in out
+    for name, value in wbc.items():  # the base the teacher was trained on, not the new file's
+        torch.testing.assert_close(runner.alg.actor.base.state_dict()[name], value, rtol=0, atol=0)
+
+
 def test_teacher_checkpoint_is_refused_as_wbc_base(chain, tmp_path, capsys):
     base = latest(chain["teacher"])
     assert main(["teacher", *COMMON, "--run-dir", str(tmp_path), "--base", str(base)]) == 2

@@ -110,6 +110,19 @@ def teacher_note(ckpt: dict, teacher: dict[str, torch.Tensor], path: str | Path)
     )
 
 
+def base_note(ckpt: dict, built: dict[str, torch.Tensor], path: str | Path, base_path: str | Path) -> str | None:
+    """A line when a residual teacher resumes with a `--base` other than the stage-1 policy folded into it. The
+    checkpoint's base is kept (its residual was trained on it), so `--base` only shapes the network: a user who
+    meant to move the teacher onto a new stage 1 should see that it did not. None when they agree."""
+    folded = {k.removeprefix("base."): v for k, v in ckpt.get("actor_state_dict", {}).items() if k.startswith("base.")}
+    if not folded or fingerprint(folded) == fingerprint(built):
+        return None
+    return (
+        f"{path} carries its own stage-1 base ({fingerprint(folded)}), not {base_path}'s ({fingerprint(built)}): "
+        "the teacher goes on with its own; a teacher on another stage 1 starts without --resume"
+    )
+
+
 def check_layout(ckpt: dict, expected: dict, path: str, stage_from: str | None = None) -> None:
     """Raises ValueError naming the first mismatch between a checkpoint's layout and the expected one.
 

@@ -55,6 +55,8 @@ class _Checkpointing:
     """time.time() past which training stops at the end of an iteration."""
     rate_watch: RateFloorWatch | None = None
     """Set under the adaptive PPO schedule."""
+    base_path: str | None = None
+    """The previous stage's checkpoint the run was built with (`--base`)."""
 
     def save(self, path: str, infos: dict | None = None) -> None:
         saved = self.alg.save()
@@ -74,6 +76,10 @@ class _Checkpointing:
         ck.check_layout(ckpt, self.layout, path)
         self._widen_for_critic(ckpt, path)
         parts = ck.resume_parts(ckpt)
+        if self.layout["stage"] == "teacher" and hasattr(self.alg.actor, "base"):  # a residual teacher
+            note = ck.base_note(ckpt, self.alg.actor.base.state_dict(), path, self.base_path)
+            if note:
+                print(f"[teacher] {note}", flush=True)
         if parts is not None:
             print(f"[{self.layout['stage']}] {path} holds no optimizer moments: Adam restarts from zero", flush=True)
         self.alg.load(ckpt, parts, True)
@@ -253,6 +259,7 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     if device.startswith("cuda"):
         _fuse_adam(runner.alg)
     runner.vec = vec
+    runner.base_path = a.base
     if residual:
         vec.attach_base(runner.alg.actor.base)
     runner.progress_file = Path(run_dir) / "progress.jsonl" if run_dir else None
