@@ -2,10 +2,11 @@
 
     python tools/yaw_rhythm.py cola_warp/policies/student_leader.onnx --object box
 
-Rolls out `eval carry`'s leader flat nominal scenario (seed 1, 16 worlds, 20 s) and reads, from 2 s on, each world's
-pelvis and human (support body) yaw rates in the world frame (MuJoCo's `mj_objectVelocity` on a native copy of the
-state), the mean |difference|, the robot's yaw-rate rms in 3.5-6.5 Hz with that band's share of its variance, and
-the feet's height rms in the same band. The output is quoted in docs/experiments.md.
+Rolls out `eval carry`'s leader flat nominal scenario (seed 1, 16 worlds, 20 s) and reads, from `--settle` s on
+(default 2), each world's pelvis and human (support body) yaw rates in the world frame (MuJoCo's `mj_objectVelocity`
+on a native copy of the state), the mean |difference| (with `--settle 0`, `eval carry`'s Ang. Vel.), the robot's
+yaw-rate rms in 3.5-6.5 Hz with that band's share of its variance, and the feet's height rms in the same band. The
+output is quoted in docs/experiments.md.
 """
 
 import argparse
@@ -21,8 +22,6 @@ from cola_warp.viz.policy import load_policy
 
 BAND = (3.5, 6.5)
 """The gait's rhythm, Hz."""
-SETTLE_S = 2.0
-"""Seconds left out at the start (the reset's transient)."""
 
 
 def band_rms(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -66,9 +65,10 @@ def main() -> None:
     p.add_argument("--object", default="box", help="rod, box, stretcher or desk")
     p.add_argument("--num-envs", type=int, default=16)
     p.add_argument("--seconds", type=float, default=20.0)
+    p.add_argument("--settle", type=float, default=2.0, help="seconds left out at the start (the reset's transient)")
     a = p.parse_args()
     robot, human, feet, dt = record(a.policy, a.object, a.num_envs, a.seconds)
-    keep = slice(int(SETTLE_S / dt), None)
+    keep = slice(int(a.settle / dt), None)
     robot, human, feet = robot[keep], human[keep], feet[keep]
     rhythm, share = band_rms(robot, dt)
     foot_rhythm, _ = band_rms(feet, dt)
