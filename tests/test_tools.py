@@ -1,8 +1,11 @@
-"""tools/distil_clamped.py: the teacher's reconstructed view is the env's observation when its raw actions drive."""
+"""tools/distil_clamped.py: the teacher's reconstructed view is the env's observation when its raw actions drive.
+tools/yaw_rhythm.py: its band reading on known sines, and its native yaw rates against `eval carry`'s metric."""
 
 import importlib.util
+import json
 from pathlib import Path
 
+import numpy as np
 import torch
 from conftest import make_env
 
@@ -33,3 +36,35 @@ def test_raw_history_rebuilds_the_envs_observations(scenes):
     changed = (other != obs).any(dim=0).nonzero().flatten()
     frame = torch.arange(obs.shape[1]) % distil.K_obs.POLICY_FRAME
     assert len(changed) == env.cfg.history * 29 and (frame[changed] >= 2 * 29 + 6).all()
+
+
+rhythm_spec = importlib.util.spec_from_file_location("yaw_rhythm", Path(__file__).parents[1] / "tools/yaw_rhythm.py")
+rhythm = importlib.util.module_from_spec(rhythm_spec)
+rhythm_spec.loader.exec_module(rhythm)
+
+
+def test_band_rms_reads_a_known_mix_of_sines():
+    """5 Hz of amplitude 0.3 over 0.5 Hz of amplitude 0.4, whole periods at 50 Hz: the band holds 0.3/sqrt(2) rms and
+    0.09 / (0.09 + 0.16) of the variance."""
+    dt = 0.02
+    t = np.arange(900)[:, None] * dt
+    x = 0.3 * np.sin(2 * np.pi * 5.0 * t) + 0.4 * np.sin(2 * np.pi * 0.5 * t) + 1.0
+    rms, share = rhythm.band_rms(x, dt)
+    np.testing.assert_allclose(rms, [0.3 / np.sqrt(2)], rtol=1e-9)
+    np.testing.assert_allclose(share, [0.09 / 0.25], rtol=1e-9)
+
+
+def test_native_yaw_rates_give_eval_carrys_ang_vel():
+    """The tool's yaw rates come from MuJoCo's own `mj_objectVelocity` on the world's state; their mean |difference|
+    over a short rollout of the shipped COLA-L student is what `eval carry`'s metric kernel reads (the human's rate is
+    its free joint's local one there, its hands kept level)."""
+    from cola_warp.eval.carry import Scenario, carry_env, rollout_metrics
+    from cola_warp.viz.policy import load_policy
+
+    policy = Path(__file__).parents[1] / "cola_warp/policies/student_leader.onnx"
+    robot, human, _, _ = rhythm.record(policy, "box", worlds=2, seconds=1.0)
+    history = json.loads(policy.with_suffix(".json").read_text())["history"]
+    env = carry_env(Scenario("box", "leader", "flat", "nominal"), "student", 2, "cpu", 1, history)
+    act, _ = load_policy(policy, env, "student")
+    measured = rollout_metrics(env, act, 1.0)["ang_vel_err"]
+    np.testing.assert_allclose(np.abs(robot - human).mean(), measured, rtol=1e-4)
