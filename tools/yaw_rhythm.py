@@ -39,7 +39,7 @@ def record(policy: Path, obj: str, worlds: int, seconds: float) -> tuple[np.ndar
     act, _ = load_policy(policy, env, "student")
     m = env.scene.model
     d = mujoco.MjData(m)
-    pelvis, human = 1, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "support")
+    pelvis, human = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name) for name in ("pelvis", "support"))
     feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{side}_foot") for side in ("left", "right")]
     steps = env.rollout_steps(seconds)
     robot_yaw, human_yaw, foot_z = np.zeros((steps, worlds)), np.zeros((steps, worlds)), np.zeros((steps, worlds, 2))
