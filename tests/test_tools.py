@@ -2,7 +2,6 @@
 tools/yaw_rhythm.py: its band reading on known sines, and its native yaw rates against `eval carry`'s metric."""
 
 import importlib.util
-import json
 from pathlib import Path
 
 import numpy as np
@@ -59,11 +58,11 @@ def test_native_yaw_rates_give_eval_carrys_ang_vel():
     over a short rollout of the shipped COLA-L student is what `eval carry`'s metric kernel reads (the human's rate is
     its free joint's local one there, its hands kept level)."""
     from cola_warp.eval.carry import Scenario, carry_env, rollout_metrics
-    from cola_warp.viz.policy import load_policy
+    from cola_warp.viz.policy import checkpoint_layout, load_policy
 
     policy = Path(__file__).parents[1] / "cola_warp/policies/student_leader.onnx"
     robot, human, _, _ = rhythm.record(policy, "box", worlds=2, seconds=1.0)
-    history = json.loads(policy.with_suffix(".json").read_text())["history"]
+    history = checkpoint_layout(policy)["history"]
     env = carry_env(Scenario("box", "leader", "flat", "nominal"), "student", 2, "cpu", 1, history)
     act, _ = load_policy(policy, env, "student")
     measured = rollout_metrics(env, act, 1.0)["ang_vel_err"]

@@ -10,7 +10,6 @@ output is quoted in docs/experiments.md.
 """
 
 import argparse
-import json
 from pathlib import Path
 
 import mujoco
@@ -18,7 +17,7 @@ import numpy as np
 import torch
 
 from cola_warp.eval.carry import Scenario, carry_env
-from cola_warp.viz.policy import load_policy
+from cola_warp.viz.policy import checkpoint_layout, load_policy
 
 BAND = (3.5, 6.5)
 """The gait's rhythm, Hz."""
@@ -34,8 +33,10 @@ def band_rms(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 def record(policy: Path, obj: str, worlds: int, seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """(time, world) robot and human yaw rates (rad/s), (time, world, 2) foot heights (m), and the policy step."""
-    history = json.loads(policy.with_suffix(".json").read_text())["history"]
-    env = carry_env(Scenario(obj, "leader", "flat", "nominal"), "student", worlds, "cpu", 1, history)
+    layout = checkpoint_layout(policy)
+    if layout is None:
+        raise SystemExit(f"{policy} records no layout: pass a cola_warp student checkpoint or ONNX export")
+    env = carry_env(Scenario(obj, "leader", "flat", "nominal"), "student", worlds, "cpu", 1, layout["history"])
     act, _ = load_policy(policy, env, "student")
     m = env.scene.model
     d = mujoco.MjData(m)
@@ -61,7 +62,7 @@ def record(policy: Path, obj: str, worlds: int, seconds: float) -> tuple[np.ndar
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("policy", type=Path, help="a leader student's ONNX export (its .json beside it)")
+    p.add_argument("policy", type=Path, help="a leader student's checkpoint or ONNX export")
     p.add_argument("--object", default="box", help="rod, box, stretcher or desk")
     p.add_argument("--num-envs", type=int, default=16)
     p.add_argument("--seconds", type=float, default=20.0)

@@ -115,11 +115,14 @@ def base_note(ckpt: dict, built: dict[str, torch.Tensor], path: str | Path, base
     checkpoint's base is kept (its residual was trained on it), so `--base` only shapes the network: a user who
     meant to move the teacher onto a new stage 1 should see that it did not. None when they agree."""
     folded = {k.removeprefix("base."): v for k, v in ckpt.get("actor_state_dict", {}).items() if k.startswith("base.")}
-    if not folded or fingerprint(folded) == fingerprint(built):
+    if not folded:
+        return None
+    kept, given = fingerprint(folded), fingerprint(built)
+    if kept == given:
         return None
     return (
-        f"{path} carries its own stage-1 base ({fingerprint(folded)}), not {base_path}'s ({fingerprint(built)}): "
-        "the teacher goes on with its own; a teacher on another stage 1 starts without --resume"
+        f"{path} carries its own stage-1 base ({kept}), not {base_path}'s ({given}): the teacher goes on with its "
+        "own; a teacher on another stage 1 starts without --resume"
     )
 
 
