@@ -53,6 +53,17 @@ def test_band_rms_reads_a_known_mix_of_sines():
     np.testing.assert_allclose(share, [0.09 / 0.25], rtol=1e-9)
 
 
+def test_share_above_reads_a_known_mix_of_sines():
+    """10 Hz of amplitude 0.2, 5 Hz of 0.3 and 0.5 Hz of 0.4, whole periods at 50 Hz: above 6.5 Hz lies 0.04 / (0.04 +
+    0.09 + 0.16) of the variance, above 20 Hz none; a column of pure 10 Hz has all of it above 6.5 Hz."""
+    dt = 0.02
+    t = np.arange(900)[:, None] * dt
+    mix = 0.2 * np.sin(2 * np.pi * 10.0 * t) + 0.3 * np.sin(2 * np.pi * 5.0 * t) + 0.4 * np.sin(2 * np.pi * 0.5 * t)
+    x = np.hstack([mix, np.sin(2 * np.pi * 10.0 * t) - 2.0])
+    np.testing.assert_allclose(rhythm.share_above(x, dt, 6.5), [0.04 / 0.29, 1.0], rtol=1e-9)
+    np.testing.assert_allclose(rhythm.share_above(x, dt, 20.0), [0.0, 0.0], atol=1e-12)
+
+
 def test_native_yaw_rates_give_eval_carrys_ang_vel():
     """The tool's yaw rates come from MuJoCo's own `mj_objectVelocity` on the world's state; their mean |difference|
     over a short rollout of the shipped COLA-L student is what `eval carry`'s metric kernel reads (the human's rate is

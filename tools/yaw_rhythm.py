@@ -5,8 +5,8 @@
 Rolls out `eval carry`'s leader flat nominal scenario (seed 1, 16 worlds, 20 s) and reads, from `--settle` s on
 (default 2), each world's pelvis and human (support body) yaw rates in the world frame (MuJoCo's `mj_objectVelocity`
 on a native copy of the state), the mean |difference| (with `--settle 0`, `eval carry`'s Ang. Vel.), the robot's
-yaw-rate rms in 3.5-6.5 Hz with that band's share of its variance, and the feet's height rms in the same band. The
-output is quoted in docs/experiments.md.
+yaw-rate rms in 3.5-6.5 Hz with that band's share of its variance, the feet's height rms in the same band, and the
+shares of the yaw-rate error's variance in the band and above it. The output is quoted in docs/experiments.md.
 """
 
 import argparse
@@ -29,6 +29,13 @@ def band_rms(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     freq = np.fft.rfftfreq(x.shape[0], dt)
     share = spectrum[(freq >= BAND[0]) & (freq <= BAND[1])].sum(0) / spectrum[1:].sum(0)
     return np.sqrt(share * x.var(0)), share
+
+
+def share_above(x: np.ndarray, dt: float, frequency: float) -> np.ndarray:
+    """Per column of (time, ...) `x`: the share of its variance at frequencies above `frequency`, Hz."""
+    spectrum = np.abs(np.fft.rfft(x - x.mean(0), axis=0)) ** 2
+    freq = np.fft.rfftfreq(x.shape[0], dt)
+    return spectrum[freq > frequency].sum(0) / spectrum[1:].sum(0)
 
 
 def record(policy: Path, obj: str, worlds: int, seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -73,10 +80,14 @@ def main() -> None:
     robot, human, feet = robot[keep], human[keep], feet[keep]
     rhythm, share = band_rms(robot, dt)
     foot_rhythm, _ = band_rms(feet, dt)
-    print(f"{a.policy.name} {a.object}: mean |yaw-rate error| {np.abs(robot - human).mean():.3f} rad/s, robot yaw "
+    error = robot - human
+    _, error_share = band_rms(error, dt)
+    error_fast = share_above(error, dt, BAND[1])
+    print(f"{a.policy.name} {a.object}: mean |yaw-rate error| {np.abs(error).mean():.3f} rad/s, robot yaw "
           f"rate in {BAND[0]}-{BAND[1]} Hz {rhythm.mean():.3f} rad/s rms ({share.mean():.2f} of its variance), "
           f"human yaw rate rms {human.std(0).mean():.3f} rad/s, foot height in the band {foot_rhythm.mean() * 1e3:.1f} "
-          "mm rms")  # fmt: skip
+          f"mm rms; the error's variance: {error_share.mean():.2f} in the band, {error_fast.mean():.2f} above "
+          "it")  # fmt: skip
 
 
 if __name__ == "__main__":
