@@ -141,7 +141,7 @@ def test_slow_ang_vel_error_averages_both_yaw_rates_over_half_a_second():
     """Ang. Vel. over 0.5 s is the mean, over the steps that close a 25-step window a world lived through, of
     |mean over the window of (w_robot - w_human)|, here from both free joints' qpos and qvel in MJWarp's state (the
     angular velocity rotated out of the body frame by hand), stepping the same env by hand; averaging first reads
-    less than Ang. Vel., which the same steps give (to 0.5 %) as the mean of |w_robot - w_human|."""
+    less than Ang. Vel., which the same steps give (to 1e-4) as the mean of |w_robot - w_human|."""
     case = carry.Scenario("box", "follower", "flat", "nominal")
     first = carry.carry_env(case, "student", 4, "cpu", 3, 10)
     result = carry.rollout_metrics(first, zero_policy(first), 2.0)
@@ -167,7 +167,7 @@ def test_slow_ang_vel_error_averages_both_yaw_rates_over_half_a_second():
     ]
     assert len(slow) > 40, "too few full windows: the limp robots fell too soon"
     assert result["ang_vel_err_slow"] == pytest.approx(np.mean(slow), rel=1e-3)
-    assert result["ang_vel_err"] == pytest.approx(np.abs(gaps)[lives].mean(), rel=5e-3)
+    assert result["ang_vel_err"] == pytest.approx(np.abs(gaps)[lives].mean(), rel=1e-4)
     assert result["ang_vel_err_slow"] < result["ang_vel_err"]
 
 

@@ -181,6 +181,8 @@ def test_derive_state():
     q = quat_xyzw(n)
     qpos = qpos_with(q, n, 20, height=0.8)
     qpos[:, 0] = [0.0, 2.0, 3.0, 0.5]
+    human_q = Rotation.random(n, random_state=11).as_quat().astype(np.float32)  # not the robot's
+    qpos[:, 16:20] = human_q[:, [3, 0, 1, 2]]
     qvel = rand(n, 19)
     xpos, xipos, site = rand(n, nbody, 3), rand(n, nbody, 3), rand(n, nsite, 3)
     site[:, 0, 2] = 0.01  # left foot on the ground, right one lifted (at swing height in world 2)
@@ -201,8 +203,9 @@ def test_derive_state():
     sole, radius = rand(2, 3, 3, lo=-0.05, hi=0.05), rand(2, 3, lo=0.0, hi=0.02)
     wp.launch(K_state.derive_state, n, inputs=[
         arr(qpos), arr(qvel), arr(xpos, wp.vec3), arr(xquat, wp.quat), arr(xipos, wp.vec3), arr(site, wp.vec3),
-        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), wp.vec2i(3, 5), wp.vec2i(*feet), 2, arr(sole, wp.vec3), arr(radius), 4,
-        13, 4, dt, ramp_ground(*slope, DEV), arr(length), arr(fresh, wp.int32), robot, carry], device=DEV)  # fmt: skip
+        wp.vec4i(0, 1, 2, 3), wp.vec2i(1, 2), wp.vec2i(3, 5), wp.vec2i(*feet), 2, arr(sole, wp.vec3), arr(radius),
+        4, 13, 13, 4, dt, ramp_ground(*slope, DEV), arr(length), arr(fresh, wp.int32), robot, carry],
+        device=DEV)  # fmt: skip
     rot = Rotation.from_quat(q)
     ground = lambda x: np.maximum(0.0, (x - slope[0]) * slope[1])  # noqa: E731
     normal_z = lambda x: np.where(x > slope[0], np.cos(np.arctan(slope[1])), 1.0)  # noqa: E731
@@ -254,7 +257,8 @@ def test_derive_state():
     cv[1] = 0.0
     np.testing.assert_allclose(carry.com_vel.numpy(), cv, rtol=1e-4, atol=1e-3)
     np.testing.assert_allclose(carry.support_vel.numpy(), qvel[:, 13:16], rtol=1e-6)
-    np.testing.assert_allclose(carry.support_yaw_rate.numpy(), qvel[:, 18], rtol=1e-6)
+    human = Rotation.from_quat(human_q)  # the support's free joint at qpos 13 (w-first at 16), qvel 13
+    np.testing.assert_allclose(carry.support_yaw_rate.numpy(), human.apply(qvel[:, 16:19])[:, 2], rtol=1e-4, atol=1e-5)
     np.testing.assert_allclose(carry.force.numpy(), c0["force_sum"] / 4, rtol=1e-5)
     np.testing.assert_array_equal(carry.force_sum.numpy(), 0.0)
 

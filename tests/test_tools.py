@@ -66,8 +66,8 @@ def test_share_above_reads_a_known_mix_of_sines():
 
 def test_native_yaw_rates_give_eval_carrys_ang_vel():
     """The tool's yaw rates come from MuJoCo's own `mj_objectVelocity` on the world's state; their mean |difference|
-    over a short rollout of the shipped COLA-L student is what `eval carry`'s metric kernel reads (the human's rate is
-    its free joint's local one there, its hands kept level)."""
+    over a short rollout of the shipped COLA-L student is what `eval carry`'s metric kernel reads, both rates about
+    world z (to float32's accumulation: the kernel once read the human's body-frame rate, 1.6e-4 off here)."""
     from cola_warp.eval.carry import Scenario, carry_env, rollout_metrics
     from cola_warp.viz.policy import checkpoint_layout, load_policy
 
@@ -77,4 +77,4 @@ def test_native_yaw_rates_give_eval_carrys_ang_vel():
     env = carry_env(Scenario("box", "leader", "flat", "nominal"), "student", 2, "cpu", 1, history)
     act, _ = load_policy(policy, env, "student")
     measured = rollout_metrics(env, act, 1.0)["ang_vel_err"]
-    np.testing.assert_allclose(np.abs(robot - human).mean(), measured, rtol=1e-4)
+    np.testing.assert_allclose(np.abs(robot - human).mean(), measured, rtol=1e-5)

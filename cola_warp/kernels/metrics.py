@@ -1,8 +1,8 @@
 """The paper's metrics per world and episode: Lin. Vel., Ang. Vel., Height Err., Avg E.F.
 
-Carry: Lin. Vel. = |v_robot - v_human| (horizontal), Ang. Vel. = |w_robot - w_human| (yaw), Height Err. =
-|h_human end - h_robot end|, Avg E.F. = |F_support-object| (horizontal: the force the support body puts on
-the object through their joint), each averaged over the episode.
+Carry: Lin. Vel. = |v_robot - v_human| (horizontal), Ang. Vel. = |w_robot - w_human| (yaw rates about world z),
+Height Err. = |h_human end - h_robot end|, Avg E.F. = |F_support-object| (horizontal: the force the support body
+puts on the object through their joint), each averaged over the episode.
 WBC (no human): the same slots hold the command-tracking errors |v_heading_xy - G_xy|, |w_z - G_wz| and
 |z_pelvis - G_height|; the force slot is zero.
 """

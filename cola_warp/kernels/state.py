@@ -82,7 +82,8 @@ class CarryState:
     support_vel: wp.array[wp.vec3]
     """The support body's linear velocity, world."""
     support_yaw_rate: wp.array[float]
-    """The support body's yaw rate, rad/s."""
+    """The support body's yaw rate, rad/s: world z of its angular velocity (free joints keep it in the body frame),
+    as the robot's `ang_vel`."""
     force: wp.array[wp.vec3]
     """Force of the support body on the object, mean over the policy step's physics steps, world, N."""
     force_sum: wp.array[wp.vec3]
@@ -167,6 +168,7 @@ def derive_state(
     sole_points: wp.array2d[wp.vec3],
     sole_radius: wp.array2d[float],
     obj_body: int,
+    support_qpos: int,
     support_qvel: int,
     substeps: int,
     dt: float,
@@ -229,6 +231,7 @@ def derive_state(
     carry.com[w] = com
     carry.quat[w] = oq
     carry.support_vel[w] = wp.vec3(qvel[w, support_qvel], qvel[w, support_qvel + 1], qvel[w, support_qvel + 2])
-    carry.support_yaw_rate[w] = qvel[w, support_qvel + 5]  # local angular velocity; the hands are kept level
+    omega_h = wp.vec3(qvel[w, support_qvel + 3], qvel[w, support_qvel + 4], qvel[w, support_qvel + 5])
+    carry.support_yaw_rate[w] = wp.quat_rotate(qpos_quat(qpos, w, support_qpos + 3), omega_h)[2]
     carry.force[w] = carry.force_sum[w] / float(substeps)
     carry.force_sum[w] = wp.vec3(0.0)

@@ -464,7 +464,8 @@ class ColaEnv:
         wp.launch(K_state.derive_state, n, inputs=[
             d.qpos, d.qvel, d.xpos, d.xquat, d.xipos, d.site_xpos, self.sites, self.hand_bodies, self.knee_bodies,
             wp.vec2i(*self.foot_bodies), self.torso_body, v["sole_points"], v["sole_radius"], self.obj_body,
-            self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"], self.robot_state,
+            self.support_qpos, self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"],
+            self.robot_state,
             self.carry_state])  # fmt: skip
         if tc.body_contact:
             wp.launch(K_term.flag_grounded_bodies, (n, len(self.body_geoms)), inputs=[
