@@ -23,18 +23,21 @@ BAND = (3.5, 6.5)
 """The gait's rhythm, Hz."""
 
 
+def power(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The power spectrum of each column of (time, ...) `x` (its mean taken out) and its frequencies, Hz."""
+    return np.abs(np.fft.rfft(x - x.mean(0), axis=0)) ** 2, np.fft.rfftfreq(x.shape[0], dt)
+
+
 def band_rms(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Per column of (time, ...) `x`: the rms of its part in BAND and that part's share of its variance."""
-    spectrum = np.abs(np.fft.rfft(x - x.mean(0), axis=0)) ** 2
-    freq = np.fft.rfftfreq(x.shape[0], dt)
+    spectrum, freq = power(x, dt)
     share = spectrum[(freq >= BAND[0]) & (freq <= BAND[1])].sum(0) / spectrum[1:].sum(0)
     return np.sqrt(share * x.var(0)), share
 
 
 def share_above(x: np.ndarray, dt: float, frequency: float) -> np.ndarray:
     """Per column of (time, ...) `x`: the share of its variance at frequencies above `frequency`, Hz."""
-    spectrum = np.abs(np.fft.rfft(x - x.mean(0), axis=0)) ** 2
-    freq = np.fft.rfftfreq(x.shape[0], dt)
+    spectrum, freq = power(x, dt)
     return spectrum[freq > frequency].sum(0) / spectrum[1:].sum(0)
 
 

@@ -465,8 +465,7 @@ class ColaEnv:
             d.qpos, d.qvel, d.xpos, d.xquat, d.xipos, d.site_xpos, self.sites, self.hand_bodies, self.knee_bodies,
             wp.vec2i(*self.foot_bodies), self.torso_body, v["sole_points"], v["sole_radius"], self.obj_body,
             self.support_qpos, self.support_qvel, cfg.decimation, self.dt, self.ground, v["obj_length"], v["fresh"],
-            self.robot_state,
-            self.carry_state])  # fmt: skip
+            self.robot_state, self.carry_state])  # fmt: skip
         if tc.body_contact:
             wp.launch(K_term.flag_grounded_bodies, (n, len(self.body_geoms)), inputs=[
                 d.geom_xpos, d.geom_xmat, v["body_geoms"], v["body_geom_radius"], v["body_geom_half_length"],
