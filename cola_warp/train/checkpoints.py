@@ -110,11 +110,17 @@ def teacher_note(ckpt: dict, teacher: dict[str, torch.Tensor], path: str | Path)
     )
 
 
+def folded_base(actor_state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The frozen stage-1 weights (`base.*`, prefix dropped) in a residual or goal-estimating teacher's actor
+    state; empty for any other actor."""
+    return {k.removeprefix("base."): v for k, v in actor_state.items() if k.startswith("base.")}
+
+
 def base_note(ckpt: dict, built: dict[str, torch.Tensor], path: str | Path, base_path: str | Path) -> str | None:
     """A line when a residual teacher resumes with a `--base` other than the stage-1 policy folded into it. The
     checkpoint's base is kept (its residual was trained on it), so `--base` only shapes the network: a user who
     meant to move the teacher onto a new stage 1 should see that it did not. None when they agree."""
-    folded = {k.removeprefix("base."): v for k, v in ckpt.get("actor_state_dict", {}).items() if k.startswith("base.")}
+    folded = folded_base(ckpt.get("actor_state_dict", {}))
     if not folded:
         return None
     kept, given = fingerprint(folded), fingerprint(built)

@@ -13,7 +13,7 @@ from tensordict import TensorDict
 from torch import nn
 
 from cola_warp.kernels.observations import COMMAND_DIM, POLICY_FRAME
-from cola_warp.train.checkpoints import read
+from cola_warp.train.checkpoints import folded_base, read
 
 BASE_ACTION = "base_action"
 """Observation group holding the frozen base's actions, when the VecEnv serves them (residual teacher)."""
@@ -156,8 +156,7 @@ def with_goal(proprio: torch.Tensor, goal: torch.Tensor, at: int) -> torch.Tenso
 def stage1_weights(teacher_actor: dict) -> dict:
     """The stage-1 actor's weights held in a teacher's actor state: the residual (or goal-estimating) teacher's
     frozen base (`base.*`), or a plain MLP teacher's own (the vanilla-MLP baseline)."""
-    base = {k.removeprefix("base."): v for k, v in teacher_actor.items() if k.startswith("base.")}
-    return base or teacher_actor
+    return folded_base(teacher_actor) or teacher_actor
 
 
 def widened_history(actor: dict, student: dict, frame: int = POLICY_FRAME, command: int = COMMAND_DIM) -> dict:
