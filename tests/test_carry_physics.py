@@ -116,7 +116,7 @@ def test_applied_velocity_is_tracked_in_the_world_frame_with_a_yawed_object():
         wp.array([[0.5, 0.0, 0.0, 0.8]], dtype=float, device="cpu"), wp.zeros((1, 2), dtype=wp.transform, device="cpu"),
         z(1, 29), z(1, 29), z(29), wp.zeros(29, dtype=int, device="cpu"), wp.zeros(29, dtype=wp.int32, device="cpu"),
         z(29), z(29), z(29), wp.zeros(1, dtype=wp.int32, device="cpu"), wp.array(weights, dtype=float, device="cpu"),
-        1.0, 1],
+        1.0, 1, wp.zeros(1, dtype=int, device="cpu"), 0.0],
         outputs=[terms, z(1), z(1, K_rew.NUM_TERMS)], device="cpu")  # fmt: skip
     assert terms.numpy()[0, K_rew.TERM["obj_lin_vel"]] == pytest.approx(1.0)
 

@@ -167,6 +167,39 @@ def test_bad_configs():
         TerminationConfig(episode_seconds=0)
     with pytest.raises(ValueError, match="unknown terrain"):
         carry_config("box", terrain="lava")
+    for period in (-0.8, float("nan")):
+        with pytest.raises(ValueError, match="gait_period must be 0"):
+            TaskConfig(gait_period=period)
+    with pytest.raises(ValueError, match="gait_contact reward needs a gait clock"):
+        TaskConfig(rewards=RewardWeights(gait_contact=1.0))
+
+
+def test_gait_clock_observation_and_reward():
+    """With a gait period the env has the group "gait" = (sin, cos) of 2π × step × dt / period, reset to phase 0,
+    and pays gait_contact (weight × dt per foot on schedule, here the zero-action G1's two feet down: the left one
+    is meant to stand for the first 0.55 of a period, the right one from half a period on); without one it has no
+    such group and the term is zero."""
+    period, w = 0.8, 0.5
+    cfg = stage_config("wbc", num_envs=N, device="cpu", seed=2, gait_period=period,
+                       commands=CommandConfig(vx=(0.5, 0.5), vy=(0.0, 0.0), wz=(0.0, 0.0), standing_fraction=0.0),
+                       rewards=RewardWeights(gait_contact=w))  # fmt: skip
+    env = ColaEnv(cfg)
+    obs = env.reset()
+    np.testing.assert_allclose(obs["gait"].numpy(), [[0.0, 1.0]] * N, atol=1e-6)
+    slot = K_rew.TERM["gait_contact"]
+    for step in range(1, 9):
+        obs, *_ = env.step(_zero())
+        angle = 2 * np.pi * step * env.dt / period
+        np.testing.assert_allclose(obs["gait"].numpy(), [[np.sin(angle), np.cos(angle)]] * N, atol=1e-5)
+        contact = env.t_robot_foot_contact.numpy().astype(bool)
+        phase = (step * env.dt / period + np.array([0.0, 0.5])) % 1.0
+        on_schedule = (contact == (phase < 0.55)).sum(1)
+        np.testing.assert_allclose(env.t_terms[:, slot].numpy(), on_schedule * w * env.dt, rtol=1e-5)
+    assert env.observation_dims["gait"] == K_obs.GAIT_DIM
+    plain = ColaEnv(stage_config("wbc", num_envs=N, device="cpu", seed=2))
+    plain.reset()
+    plain.step(_zero())
+    assert "gait" not in plain.obs.keys() and (plain.t_terms[:, slot] == 0).all()
 
 
 def test_time_outs_apart_from_failures(scenes):

@@ -306,14 +306,16 @@ def test_compute_rewards():
     vmax = rand(j, lo=15.0, hi=40.0)
     term = np.array([0, 1, 0, 0, 1, 0], np.int32)
     weights = rand(K_rew.NUM_TERMS, lo=-2, hi=2)
+    steps, period = RNG.integers(0, 500, n).astype(np.int32), 0.77  # no phase lands on the 0.55 stance edge
+    steps[0] = 0  # phase 0: the left foot is meant to stand, the right one to swing
     for has_object in (0, 1):
         terms = wp.zeros((n, K_rew.NUM_TERMS), dtype=float, device=DEV)
         reward, sums = wp.zeros(n, dtype=float, device=DEV), arr(np.ones((n, K_rew.NUM_TERMS)))
         wp.launch(K_rew.compute_rewards, n, inputs=[
             arr(qpos), arr(qvel), arr(qacc), arr(tau), robot, carry, arr(gd, wp.vec3), arr(gqd, wp.quat), arr(goal),
             arr(applied), arr(ee, wp.transform), arr(last), arr(prev), arr(default), arr(group, int),
-            arr(ankle, wp.int32), arr(lo), arr(hi), arr(vmax), arr(term, wp.int32), arr(weights), dt, has_object],
-            outputs=[terms, reward, sums],
+            arr(ankle, wp.int32), arr(lo), arr(hi), arr(vmax), arr(term, wp.int32), arr(weights), dt, has_object,
+            arr(steps, int), period], outputs=[terms, reward, sums],
             device=DEV)  # fmt: skip
         val = {}
         yaw = yaw_of(q)
@@ -361,6 +363,9 @@ def test_compute_rewards():
         gap = np.where(r["swing_reached"] == 1, 0.0, np.abs(r["foot_height"] - K_state.SWING_HEIGHT))
         val["feet_height"] = np.where(moving, np.maximum(gap.min(1) - 0.02, 0), 0.0)
         val["fly"] = (contact.sum(1) == 0).astype(float)
+        phase = (steps * dt / period)[:, None] + np.array([0.0, 0.5])  # left foot, right foot half a period on
+        meant_to_stand = phase % 1.0 < 0.55
+        val["gait_contact"] = np.where(moving, (contact == meant_to_stand).sum(1), 0.0)
         feet = np.linalg.norm(r["foot_pos"][:, 0] - r["foot_pos"][:, 1], axis=1)
         knees = np.linalg.norm(r["knee_pos"][:, 0] - r["knee_pos"][:, 1], axis=1)
         val["feet_too_near"], val["feet_too_far"] = np.maximum(0.2 - feet, 0), np.maximum(feet - 0.42, 0)
@@ -490,6 +495,15 @@ def test_policy_frame_has_no_absolute_yaw():
     wp.launch(K_obs.policy_frame, n, inputs=[arr(yawed), arr(qvel), arr(default), arr(last), rng, no_noise],
               outputs=[frame2], device=DEV)  # fmt: skip
     np.testing.assert_allclose(frame2.numpy(), frame.numpy(), atol=1e-5)
+
+
+def test_gait_clock():
+    n, dt, period = 6, 0.02, 0.77
+    steps = RNG.integers(0, 5000, n).astype(np.int32)
+    out = wp.zeros((n, K_obs.GAIT_DIM), dtype=float, device=DEV)
+    wp.launch(K_obs.gait_clock, n, inputs=[arr(steps, int), dt, period], outputs=[out], device=DEV)
+    angle = 2 * np.pi * ((steps * dt / period) % 1.0)
+    np.testing.assert_allclose(out.numpy(), np.c_[np.sin(angle), np.cos(angle)], atol=1e-5)
 
 
 def _view(show_velocity, show_ee, world_frame, source, offset=-0.09, nominal=0.78):

@@ -390,6 +390,61 @@ def test_teacher_reads_critic_resumes_unchanged_then_trains_exports_and_distils(
     assert "pass --teacher-reads-critic" in capsys.readouterr().err
 
 
+def test_gait_clock_resumes_stage1_unchanged_then_trains_exports_and_evaluates(chain, tmp_path, capsys):
+    """--gait-period resumed from a stage 1 without a clock: the clock's inputs start at zero weight in the actor
+    and the critic, so the actions and values are the checkpoint's on the same observations (the clock nonzero),
+    and their normalizer is that of sin and cos of a uniform phase. The run trains under gait_contact and records
+    its period; its ONNX export carries it, gives the checkpoint's actions on [policy, gait], and `eval wbc` builds
+    the clock from it. Resumed without the clock, or taken as a teacher's base, it is refused by name."""
+    from rsl_rl.models import MLPModel
+
+    from cola_warp.eval.__main__ import main as eval_main
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import HIDDEN, TrainArgs
+    from cola_warp.viz.policy import checkpoint_layout, load_actor, load_policy
+
+    old = latest(chain["wbc"])
+    runner, env = build(TrainArgs(stage="wbc", num_envs=4, device="cpu", gait_period=0.8), None)
+    runner.load_resume(str(old))
+    assert "had no gait clock" in capsys.readouterr().out
+    before = load_actor(old, env, "wbc")
+    with torch.inference_mode():
+        for _ in range(7):
+            env.step(before(env.obs))
+    assert env.obs["gait"].abs().min() > 0
+    saved = torch.load(old, weights_only=False)
+    actor, critic = runner.alg.get_policy().eval(), runner.alg.critic.eval()
+    old_critic = MLPModel(env.obs, {"critic": ["policy", "critic"]}, "critic", 1, HIDDEN, obs_normalization=True)
+    old_critic.load_state_dict(saved["critic_state_dict"])
+    with torch.no_grad():
+        torch.testing.assert_close(actor(env.obs), before(env.obs))
+        torch.testing.assert_close(critic(env.obs), old_critic.eval()(env.obs))
+    for part in ("actor_state_dict", "critic_state_dict"):
+        weights = (actor if part == "actor_state_dict" else critic).state_dict()
+        assert weights["mlp.0.weight"].shape[1] == saved[part]["mlp.0.weight"].shape[1] + 2
+        assert weights["mlp.0.weight"][:, -2:].abs().max() == 0
+        torch.testing.assert_close(weights["obs_normalizer._var"][:, -2:], torch.full((1, 2), 0.5))
+
+    run = tmp_path / "gait"
+    args = [*COMMON, "--max-iterations", "3", "--gait-period", "0.8", "--reward", "gait_contact=1.0"]
+    assert main(["wbc", *args, "--run-dir", str(run), "--resume", str(old)]) == 0
+    ckpt = torch.load(latest(run), weights_only=False)
+    assert ckpt["infos"]["actor_obs_groups"] == ["policy", "gait"] and ckpt["infos"]["layout"]["gait_period"] == 0.8
+    assert main(["export", str(latest(run)), "--out", str(tmp_path), "--name", "g"]) == 0
+    assert checkpoint_layout(tmp_path / "g.onnx")["gait_period"] == 0.8
+    onnx_policy, _ = load_policy(tmp_path / "g.onnx", env, "wbc")
+    pt_policy, _ = load_policy(latest(run), env, "wbc")
+    np.testing.assert_allclose(onnx_policy(env.obs).numpy(), pt_policy(env.obs).numpy(), atol=1e-5)
+    capsys.readouterr()
+    assert eval_main(["wbc", "--checkpoint", str(tmp_path / "g.onnx"), "--num-envs", "2", "--seconds", "0.1"]) == 0
+
+    assert main(["wbc", *COMMON, "--max-iterations", "4", "--run-dir", str(tmp_path / "x"),
+                 "--resume", str(latest(run))]) == 2  # fmt: skip
+    assert "gait period is 0.8 s, this run has 0 s" in capsys.readouterr().err
+    assert main(["teacher", *COMMON, "--run-dir", str(tmp_path / "t"), "--base", str(latest(run))]) == 2
+    assert "reads a gait clock" in capsys.readouterr().err
+
+
 def test_export_includes_the_residual_base(chain, tmp_path):
     from cola_warp.train.runner import build
     from cola_warp.train.stages import TrainArgs
@@ -652,6 +707,8 @@ def _bad_cases():
         ("train", ["wbc", "--learning-rate", "-1e-3"]),
         ("train", ["wbc", "--device", "tpu"]),
         ("train", ["wbc", "--mode", "sideways"]),
+        ("train", ["wbc", "--gait-period", "-0.8"]),
+        ("train", ["wbc", "--reward", "gait_contact=1.0"]),  # no clock to pay
         ("train", ["teacher", "--object", "piano", "--base", "{wbc}"]),
         ("train", ["teacher"]),  # no --base
         ("train", ["teacher", "--base", "{teacher}"]),  # wrong stage

@@ -146,7 +146,8 @@ def _wbc(args) -> int:
         print(f"policy: the shipped {args.checkpoint}")
     layout = checkpoint_layout(args.checkpoint)
     history = layout["history"] if layout else None
-    env = wbc_env(args.num_envs, args.device, args.seed, history)
+    gait_period = layout["gait_period"] if layout else 0.0
+    env = wbc_env(args.num_envs, args.device, args.seed, history, gait_period=gait_period)
     policy, _ = load_policy(args.checkpoint, env, "wbc")
     result = evaluate_tracking(env, policy, args.seconds)
     still = reference(env.cfg.commands, env.nominal_height)
@@ -162,19 +163,19 @@ def _wbc(args) -> int:
         print(f"| {kind} | {r['share']:.2f} | {cells} |")
     print(f"{result.worlds} worlds, {result.seconds:g} s, seed {args.seed}, deterministic (actor mean), no pushes")
     if args.probe:
-        rows["probe"] = _probe(args, history, policy)
+        rows["probe"] = _probe(args, history, gait_period, policy)
     _write(args.json, rows)
     return 0
 
 
-def _probe(args, history: int | None, policy: Policy) -> dict:
+def _probe(args, history: int | None, gait_period: float, policy: Policy) -> dict:
     """The gait probe of `policy` (loaded once: every probe env has the tracking env's layout and device)."""
     print("\n| fixed command | vx (m/s) | vy (m/s) | yaw rate (rad/s) | single stance | foot lift (m) | steps/s "
           "| swing (s) | falls |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
     out = {}
     for name, command in PROBE_COMMANDS.items():
-        env = wbc_env(args.num_envs, args.device, args.seed, history, commands=probe_commands(command))
+        env = wbc_env(args.num_envs, args.device, args.seed, history, probe_commands(command), gait_period)
         r = gait_probe(env, policy)
         print(f"| {name} | {r.vx:+.3f} | {r.vy:+.3f} | {r.wz:+.3f} | {r.single_stance:.1%} | {r.foot_lift:.3f} | "
               f"{r.cadence:.2f} | {r.swing:.3f} | {r.falls} |")  # fmt: skip

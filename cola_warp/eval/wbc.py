@@ -48,10 +48,12 @@ def command_kinds(goal: torch.Tensor) -> torch.Tensor:
 
 
 def wbc_env(num_envs: int, device: str, seed: int, history: int | None = None,
-            commands: CommandConfig | None = None) -> ColaEnv:  # fmt: skip
+            commands: CommandConfig | None = None, gait_period: float = 0.0) -> ColaEnv:  # fmt: skip
     """The stage-1 env as evaluated: the training command table (or `commands`), nominal physics, no pushes, no
-    noise or delay, starts at the keyframe with ± 0.05 rad joint noise (not the training's scaled joints)."""
+    noise or delay, starts at the keyframe with ± 0.05 rad joint noise (not the training's scaled joints); the
+    policy's gait clock, if it reads one."""
     return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed,
+                                gait_period=gait_period,
                                 pushes=PushConfig(max_force=0.0), randomization=RandomizationConfig.off(),
                                 resets=ResetConfig(), commands=commands or CommandConfig()))  # fmt: skip
 

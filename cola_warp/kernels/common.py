@@ -116,3 +116,14 @@ def height_above_ground(g: Ground, p: wp.vec3) -> float:
 def phi(x: float) -> float:
     """The paper's kernel φ(x) = exp(-|x|)."""
     return wp.exp(-wp.abs(x))
+
+
+GAIT_STANCE = 0.55  # share of a period each foot stands on the gait clock's schedule (unitree_rl_gym's G1)
+
+
+@wp.func
+def gait_phase(step: int, dt: float, period: float) -> float:
+    """The gait clock's phase in [0, 1) after `step` policy steps of `dt`: the left foot's; the right's is half a
+    period on. In double precision, so that the phase stays exact at any step count."""
+    t = wp.float64(step) * wp.float64(dt) / wp.float64(period)
+    return float(t - wp.floor(t))

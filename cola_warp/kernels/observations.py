@@ -3,7 +3,7 @@ history rings, and the per-step tails (command, object facts, critic extras) wri
 
 import warp as wp
 
-from cola_warp.kernels.common import Ground, ground_height, heading_of, qpos_quat, yaw_quat
+from cola_warp.kernels.common import Ground, gait_phase, ground_height, heading_of, qpos_quat, yaw_quat
 from cola_warp.kernels.state import CarryState, RobotState
 
 wp.set_module_options({"enable_backward": False})
@@ -14,6 +14,7 @@ COMMAND_DIM = 18  # vx, vy (heading frame), wz, h, then per hand EE position off
 PRIV_FRAME = 13  # object CoM position 3, quaternion 4, linear velocity 3, angular velocity 3 (robot heading frame)
 PRIV_TAIL = 6  # object mass, length, applied vx, vy (heading frame), wz, height
 CRITIC_DIM = 10  # base lin vel (local) 3, base height 1, interaction force (heading frame) 2, foot contact 2, air 2
+GAIT_DIM = 2  # the gait clock: sin, cos of its phase
 FORCE_SCALE = 0.01
 
 
@@ -116,6 +117,15 @@ def command_tail(
         out[w, base + 3] = wp.where(view.show_ee != 0, r[3], 1.0)
         for i in range(3):
             out[w, base + 4 + i] = wp.where(view.show_ee != 0, r[i], 0.0)
+
+
+@wp.kernel
+def gait_clock(step: wp.array[int], dt: float, period: float, out: wp.array2d[float]):
+    """The observation group "gait": sin and cos of 2π × the gait clock's phase."""
+    w = wp.tid()
+    angle = 2.0 * wp.pi * gait_phase(step[w], dt, period)
+    out[w, 0] = wp.sin(angle)
+    out[w, 1] = wp.cos(angle)
 
 
 @wp.kernel

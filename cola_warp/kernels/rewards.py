@@ -6,7 +6,7 @@ for the kernel); each term value is multiplied by its weight and the policy dt.
 
 import warp as wp
 
-from cola_warp.kernels.common import heading_of, phi
+from cola_warp.kernels.common import GAIT_STANCE, gait_phase, heading_of, phi
 from cola_warp.kernels.state import SWING_HEIGHT, SWING_TOLERANCE, CarryState, RobotState
 from cola_warp.tasks.config import RewardWeights
 
@@ -36,7 +36,7 @@ EE_POSITION, EE_ORIENTATION, LIN_VEL_Z, ANG_VEL_XY = (_S["ee_position"], _S["ee_
 ORIENTATION, ACTION_RATE, JOINT_ACC, ENERGY = _S["orientation"], _S["action_rate"], _S["joint_acc"], _S["energy"]
 JOINT_LIMITS, DEVIATION_HIP, DEVIATION_ARMS = _S["joint_limits"], _S["deviation_hip"], _S["deviation_arms"]
 DEVIATION_WAIST_YAW, FEET_SLIP, FEET_AIR_TIME = _S["deviation_waist_yaw"], _S["feet_slip"], _S["feet_air_time"]
-SHORT_SWING = _S["short_swing"]
+SHORT_SWING, GAIT_CONTACT = _S["short_swing"], _S["gait_contact"]
 STAND_STILL, TERMINATION, TRACK_LIN_VEL_FINE = _S["stand_still"], _S["termination"], _S["track_lin_vel_fine"]
 FEET_HEIGHT, FLY, FEET_TOO_NEAR, FEET_TOO_FAR = _S["feet_height"], _S["fly"], _S["feet_too_near"], _S["feet_too_far"]
 KNEES_TOO_NEAR, KNEES_TOO_FAR = _S["knees_too_near"], _S["knees_too_far"]
@@ -81,12 +81,14 @@ def compute_rewards(
     weights: wp.array[float],
     dt: float,
     has_object: int,
+    step: wp.array[int],
+    gait_period: float,
     terms: wp.array2d[float],
     reward: wp.array[float],
     episode_sums: wp.array2d[float],
 ):
     """goal = (vx, vy heading frame, wz, pelvis height) for the WBC; applied = the human's (vx, vy world, wz,
-    height) in the carry env."""
+    height) in the carry env; step = the worlds' step counts, which drive the gait clock (gait_period > 0)."""
     w = wp.tid()
     val = TermVector()
     v = robot.lin_vel[w]
@@ -191,6 +193,14 @@ def compute_rewards(
     val[FEET_YAW] = toes_out
     if in_contact == 1 and steps_asked:
         val[FEET_AIR_TIME] = wp.min(wp.min(mode_time[0], mode_time[1]), AIR_TIME_CAP)
+    if steps_asked and gait_period > 0.0:
+        phase = gait_phase(step[w], dt, gait_period)
+        on_schedule = float(0.0)
+        for f in range(2):
+            foot_phase = phase + 0.5 * float(f)
+            meant_to_stand = foot_phase - wp.floor(foot_phase) < GAIT_STANCE
+            on_schedule += wp.where((robot.foot_contact[w, f] != 0) == meant_to_stand, 1.0, 0.0)
+        val[GAIT_CONTACT] = on_schedule
     if steps_asked:
         val[SHORT_SWING] = short
         val[FEET_HEIGHT] = wp.max(wp.min(swing_gap[0], swing_gap[1]) - SWING_TOLERANCE, 0.0)

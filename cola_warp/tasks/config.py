@@ -1,5 +1,6 @@
 """Typed task configurations: command ranges, reward weights, history lengths, termination limits."""
 
+import math
 from dataclasses import dataclass, field, fields
 
 from cola_warp.assets.scene import SceneConfig
@@ -108,6 +109,10 @@ class RewardWeights:
     """In single stance, min over feet of the time in its current mode (air or contact), capped at 0.4 s, while
     commanded to move (|v_xy| + |w_z| > 0.1, turning included): Isaac Lab's feet_air_time_positive_biped, as the
     release uses it."""
+    gait_contact: float = 0.0
+    """While commanded to move, the feet whose contact matches the gait clock's schedule (0, 1 or 2): a foot is
+    meant to stand while its phase, the right foot's half a period after the left's, is below 0.55
+    (unitree_rl_gym's G1 contact term). Needs `TaskConfig.gait_period`."""
     short_swing: float = 0.0
     """At each touchdown while commanded to move, how much shorter than 0.4 s the swing it ends was, s: legged_gym's
     first-contact air time as a penalty only (off in the release's shape; a negative weight makes each tap of a
@@ -179,7 +184,7 @@ class RewardWeights:
 
 
 WBC_ONLY = ("track_lin_vel", "track_ang_vel", "track_lin_vel_fine", "height_error", "height_tracking", "ee_position",
-            "ee_orientation", "stand_still")  # fmt: skip
+            "ee_orientation", "stand_still", "gait_contact")  # fmt: skip
 """Terms that track the WBC's own command: off in the carry env, whose tracking terms track the human's intent."""
 CARRY_ONLY = ("robot_lin_vel", "robot_lin_vel_fine", "robot_yaw_vel", "robot_yaw_vel_fine", "obj_lin_vel",
               "obj_yaw_vel", "obj_z_vel", "end_height", "support_force")  # fmt: skip
@@ -392,6 +397,9 @@ class TaskConfig:
     pelvis height: the student's, which sees no object state)."""
     history: int = 10
     """Frames kept for the policy and privileged groups (10, 25 or 50 in the paper)."""
+    gait_period: float = 0.0
+    """Period of the gait clock, s: the observation group "gait" holds sin and cos of 2π t / period (t the
+    world's step count times the policy dt) and `gait_contact` pays steps on its schedule; 0: no clock."""
     action_scale: float = 0.25
     """Targets = default + action_scale * effort / kp * action."""
     action_clip: float = 10.0
@@ -428,6 +436,10 @@ class TaskConfig:
             raise ValueError(f"history must be at least 1 frame, got {self.history}")
         if self.num_envs < 1:
             raise ValueError(f"num_envs must be at least 1, got {self.num_envs}")
+        if not (math.isfinite(self.gait_period) and self.gait_period >= 0):
+            raise ValueError(f"gait_period must be 0 (no clock) or a positive period in s, got {self.gait_period}")
+        if self.rewards.gait_contact != 0 and self.gait_period == 0:
+            raise ValueError("the gait_contact reward needs a gait clock: set gait_period (e.g. 0.8 s)")
         if self.decimation < 1:
             raise ValueError(f"decimation must be at least 1, got {self.decimation}")
         if self.action_scale <= 0 or self.action_clip <= 0:

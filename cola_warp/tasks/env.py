@@ -400,6 +400,8 @@ class ColaEnv:
         groups = {"policy": self.policy_dim, "critic": K_obs.CRITIC_DIM}
         if self.has_object:
             groups["privileged"] = self.priv_dim
+        if self.cfg.gait_period > 0:
+            groups["gait"] = K_obs.GAIT_DIM
         return TensorDict({k: torch.zeros(n, d, device=dev) for k, d in groups.items()}, batch_size=[n], device=dev)
 
     def _weights(self) -> list[float]:
@@ -479,7 +481,8 @@ class ColaEnv:
             d.qpos, d.qvel, d.qacc, d.actuator_force, self.robot_state, self.carry_state, v["grasp_default"],
             v["grasp_quat_default"], v["goal"], v["applied"], v["ee_goal"], v["last"], v["prev"], v["default"],
             v["deviation_group"], v["ankle_joint"], v["soft_lo"], v["soft_hi"], v["velocity_limit"], v["terminated"],
-            v["weights"], self.dt, self.has_object], outputs=[v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
+            v["weights"], self.dt, self.has_object, v["step"], float(self.cfg.gait_period)],
+            outputs=[v["terms"], v["reward"], v["ep_sums"]])  # fmt: skip
         wp.launch(K_met.accumulate_metrics, n, inputs=[d.qpos, self.robot_state, self.carry_state, v["goal"],
                   self.has_object], outputs=[v["metric_sums"]])  # fmt: skip
         self._close_episodes()
@@ -548,6 +551,9 @@ class ColaEnv:
                       self.teacher_command_view, self.ground, frames], outputs=[out["teacher_policy"]])  # fmt: skip
         wp.launch(K_obs.critic_extras, n, inputs=[d.qpos, d.qvel, self.robot_state, self.carry_state, self.has_object,
                   v["fresh"], self.ground], outputs=[out["critic"]])  # fmt: skip
+        if self.cfg.gait_period > 0:
+            wp.launch(K_obs.gait_clock, n, inputs=[v["step"], self.dt, float(self.cfg.gait_period)],
+                      outputs=[out["gait"]])  # fmt: skip
         wp.launch(K_hist.advance_head, 1, inputs=[self.head, L])
 
     def _step_body(self, out: dict[str, wp.array]) -> None:

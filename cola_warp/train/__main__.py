@@ -62,6 +62,11 @@ def _parser() -> argparse.ArgumentParser:
                        help="PPO: ceiling of every joint's action std")  # fmt: skip
         s.add_argument("--reward", type=_reward, action="append", default=[], metavar="NAME=WEIGHT",
                        help="PPO: replace a reward term's weight (repeatable; RewardWeights names)")  # fmt: skip
+        if stage == "wbc":
+            s.add_argument("--gait-period", type=float, default=TrainArgs.gait_period, metavar="SECONDS",
+                           help="a gait clock of this period in the observations (0: none); --reward "
+                                "gait_contact=W pays its schedule; a resume from a stage 1 without one starts it "
+                                "at zero weight")  # fmt: skip
         if stage == "teacher":
             s.add_argument("--teacher-reads-critic", action="store_true",
                            help="the teacher also reads the critic group (the human's force among it); a resume "
@@ -125,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
                       learning_rate=args.learning_rate, lr_schedule=args.lr_schedule,
                       max_seconds=args.max_seconds, reset_action_std=args.reset_action_std,
                       max_action_std=args.max_action_std, student_init=args.student_init,
-                      rewards=tuple(args.reward),
+                      rewards=tuple(args.reward), gait_period=getattr(args, "gait_period", 0.0),
                       teacher_reads_critic=getattr(args, "teacher_reads_critic", False))  # fmt: skip
         rank = current_rank()
         a, run_dir = place(a, Path(args.run_dir or f"runs/{args.command}"), rank)

@@ -8,9 +8,12 @@ import numpy as np
 import torch
 
 
-def layout(stage: str, mode: str, history: int, obs_dims: dict[str, int], num_actions: int) -> dict:
-    """What a checkpoint must agree on with the run that loads it."""
-    return {"stage": stage, "mode": mode, "history": history, "obs_dims": dict(obs_dims), "num_actions": num_actions}
+def layout(stage: str, mode: str, history: int, obs_dims: dict[str, int], num_actions: int,
+           gait_period: float = 0.0) -> dict:  # fmt: skip
+    """What a checkpoint must agree on with the run that loads it (a layout without `gait_period`, from before the
+    gait clock, has none: 0)."""
+    return {"stage": stage, "mode": mode, "history": history, "obs_dims": dict(obs_dims), "num_actions": num_actions,
+            "gait_period": gait_period}  # fmt: skip
 
 
 def atomic_save(obj: dict, path: str | Path) -> None:
@@ -58,6 +61,30 @@ def widen_actor_inputs(ckpt: dict, width: int) -> None:
         key = f"obs_normalizer.{stat}"
         actor[key] = torch.cat([actor[key], critic[key][:, -width:]], dim=1)
     ckpt["infos"]["actor_obs_groups"] = [*ckpt["infos"]["actor_obs_groups"], "critic"]
+    for key in OPTIMIZER_KEYS:
+        ckpt.pop(key, None)
+
+
+GAIT_NORMALIZER = (0.0, 0.5)
+"""Mean and variance of sin and cos of a uniform phase: the gait columns' normalizer statistics when they are added."""
+
+
+def add_gait_inputs(ckpt: dict, width: int, gait_period: float) -> None:
+    """Appends the gait clock's `width` columns to a stage-1 checkpoint's actor and critic inputs, in place: zero
+    weights in both first layers (the actions and values are the checkpoint's) and the normalizer statistics of sin
+    and cos of a uniform phase. The optimizer moments, of the narrower layers, are dropped."""
+    mean, var = GAIT_NORMALIZER
+    for part in ("actor_state_dict", "critic_state_dict"):
+        state = ckpt[part]
+        first = state["mlp.0.weight"]
+        state["mlp.0.weight"] = torch.cat([first, first.new_zeros(first.shape[0], width)], dim=1)
+        for stat, value in (("_mean", mean), ("_var", var), ("_std", var**0.5)):
+            key = f"obs_normalizer.{stat}"
+            state[key] = torch.cat([state[key], state[key].new_full((state[key].shape[0], width), value)], dim=1)
+    infos = ckpt["infos"]
+    infos["actor_obs_groups"] = [*infos["actor_obs_groups"], "gait"]
+    infos["layout"] = {**infos["layout"], "obs_dims": {**infos["layout"]["obs_dims"], "gait": width},
+                       "gait_period": gait_period}  # fmt: skip
     for key in OPTIMIZER_KEYS:
         ckpt.pop(key, None)
 
@@ -147,6 +174,10 @@ def check_layout(ckpt: dict, expected: dict, path: str, stage_from: str | None =
     for key in ("stage", "mode", "history", "num_actions"):
         if got[key] != expected[key]:
             raise ValueError(f"{path}: checkpoint {key} is {got[key]!r}, this run has {expected[key]!r}")
+    period, expected_period = got.get("gait_period", 0.0), expected.get("gait_period", 0.0)
+    if period != expected_period:
+        raise ValueError(f"{path}: checkpoint gait period is {period:g} s, this run has {expected_period:g} s "
+                         "(0: no gait clock)")  # fmt: skip
     for group, dim in expected["obs_dims"].items():
         if got["obs_dims"].get(group) != dim:
             raise ValueError(f"{path}: observation group {group!r} is {got['obs_dims'].get(group)} wide in the "

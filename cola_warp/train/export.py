@@ -29,14 +29,16 @@ def _args_of(checkpoint: Path, ckpt: dict) -> TrainArgs:
     if layout["stage"] != "wbc":
         raise FileNotFoundError(f"{cfg} not found: exporting a {layout['stage']} checkpoint needs the run folder it "
                                 "was written in")  # fmt: skip
-    return TrainArgs(stage="wbc", history=layout["history"], **one_cpu_world)
+    return TrainArgs(stage="wbc", history=layout["history"], gait_period=layout.get("gait_period", 0.0),
+                     **one_cpu_world)  # fmt: skip
 
 
 def metadata(env, args: TrainArgs, obs_groups: list[str], iteration: int | None = None) -> dict:
     """Joint names, default pose, gains, action scale, observation layout, history, mode, training iteration."""
     m = env.scene.model
     return {
-        "stage": args.stage, "mode": args.mode, "history": args.history_len, "object": args.object,
+        "stage": args.stage, "mode": args.mode, "history": args.history_len, "gait_period": args.gait_period,
+        "object": args.object,
         "iteration": iteration,
         "joint_names": env.joint_names, "default_pose": env.default_pose.tolist(),
         "kp": m.actuator_gainprm[:, 0].tolist(), "kd": (-m.actuator_biasprm[:, 2]).tolist(),

@@ -73,6 +73,7 @@ class _Checkpointing:
 
     def load_resume(self, path: str) -> None:
         ckpt = ck.read(path, map_location=self.device)
+        self._add_gait_clock(ckpt, path)
         ck.check_layout(ckpt, self.layout, path)
         self._widen_for_critic(ckpt, path)
         parts = ck.resume_parts(ckpt)
@@ -100,6 +101,17 @@ class _Checkpointing:
             print(f"[{self.layout['stage']}] {path} was saved with {len(env_rng)} worlds, this run has "
                   f"{env.num_envs}: the worlds' random streams start from this run's seed", flush=True)  # fmt: skip
         self._restore_terrain_levels(ckpt["infos"].get("terrain_levels"), path)
+
+    def _add_gait_clock(self, ckpt: dict, path: str) -> None:
+        """A stage 1 without a gait clock, resumed by one with: the clock's inputs start at zero weight in the actor
+        and the critic, so the policy goes on unchanged until the schedule's reward teaches it the clock."""
+        got = (ckpt.get("infos") or {}).get("layout")
+        width = self.layout["obs_dims"].get("gait")
+        if self.layout["stage"] != "wbc" or width is None or got is None or got["stage"] != "wbc":
+            return
+        if got.get("gait_period", 0.0) == 0 and "gait" not in got["obs_dims"]:
+            ck.add_gait_inputs(ckpt, width, self.layout["gait_period"])
+            print(f"[wbc] {path} had no gait clock: its inputs start at zero weight", flush=True)
 
     def _widen_for_critic(self, ckpt: dict, path: str) -> None:
         """A teacher that did not read the critic group, resumed by one that does: the new inputs start at zero
@@ -248,7 +260,10 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
         a = replace(a, teacher_model=base["infos"]["actor_cfg"]["class_name"],
                     teacher_reads_critic="critic" in base["infos"]["actor_obs_groups"])  # fmt: skip
     elif a.stage == "teacher":
-        ck.check_layout(ck.read(a.base), {}, a.base, stage_from="wbc")
+        wbc = ck.read(a.base)
+        ck.check_layout(wbc, {}, a.base, stage_from="wbc")
+        if wbc["infos"]["layout"].get("gait_period", 0.0) > 0:
+            raise ValueError(f"{a.base} reads a gait clock: the carry stages do not read one yet")
     residual = a.stage == "teacher" and a.baseline == "none"
     vec = ColaVecEnv(env, teacher_history=teacher_hist, base_actions=residual)
     cfg = runner_config(a)
@@ -264,7 +279,7 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
         vec.attach_base(runner.alg.actor.base)
     runner.progress_file = Path(run_dir) / "progress.jsonl" if run_dir else None
     runner.rrd_every, runner.rrd_seconds = (rrd_every if run_dir else 0), rrd_seconds
-    runner.layout = ck.layout(a.stage, a.mode, a.history_len, env.observation_dims, 29)
+    runner.layout = ck.layout(a.stage, a.mode, a.history_len, env.observation_dims, 29, a.gait_period)
     runner.rate_watch = RateFloorWatch() if cfg["algorithm"].get("schedule") == "adaptive" else None
     runner.episode_book = DeferredEpisodeBook(runner.logger, cfg["num_steps_per_env"])
     runner.logger.process_env_step = runner.episode_book.process_env_step

@@ -72,6 +72,9 @@ class TrainArgs:
     object, foot contacts and air times), privileged like the object state. A resume from a teacher that did not
     read it starts those inputs at zero weight, so the policy goes on unchanged. Student: set by `build` from the
     teacher's checkpoint (the teacher is distilled on what it reads)."""
+    gait_period: float = 0.0
+    """Stage 1: the gait clock's period, s (the policy reads its phase, `--reward gait_contact=W` pays its
+    schedule); 0: none. A resume from a stage 1 without one starts the clock's inputs at zero weight."""
     rewards: tuple[tuple[str, float], ...] = ()
     """(term, weight) pairs that replace the stage's reward weights (`RewardWeights` names), e.g.
     (("action_rate", -0.1),); recorded in the run's config.json. A resumed run takes this run's, not the old one's."""
@@ -109,6 +112,10 @@ class TrainArgs:
         if self.teacher_reads_critic and (self.stage == "wbc" or self.baseline == "vanilla_mlp"):
             who = "stage 1" if self.stage == "wbc" else "the vanilla MLP, which reads proprioception alone,"
             raise ValueError(f"teacher-reads-critic is for the privileged teacher; {who} has no such input")
+        if not (math.isfinite(self.gait_period) and self.gait_period >= 0):
+            raise ValueError(f"gait-period must be 0 (no clock) or a positive period in s, got {self.gait_period}")
+        if self.gait_period > 0 and self.stage != "wbc":
+            raise ValueError("gait-period is for stage 1: the carry stages do not read a gait clock yet")
         self._check_rewards()
         if self.stage != "wbc" and not self.base:
             prev = "a WBC" if self.stage == "teacher" else "a teacher"
@@ -148,7 +155,7 @@ def task_config(a: TrainArgs) -> TaskConfig:
     """The env of a stage: robot alone for WBC, the carry env otherwise, with `a.rewards` in place."""
     weights = RewardWeights(**dict(a.rewards))
     return stage_config(a.stage, a.object, a.terrain, a.mode, a.history_len, num_envs=a.num_envs, device=a.device,
-                        seed=a.seed, rewards=weights)  # fmt: skip
+                        seed=a.seed, rewards=weights, gait_period=a.gait_period)  # fmt: skip
 
 
 def _actor(hidden: list[int], max_std: float) -> dict:
@@ -172,8 +179,9 @@ def runner_config(a: TrainArgs) -> dict:
     cfg = {"num_steps_per_env": a.steps_per_env, "save_interval": a.save_interval, "run_name": a.stage,
            "check_for_nan": False, "torch_compile_mode": a.torch_compile}  # fmt: skip
     if a.stage == "wbc":
+        gait = ["gait"] if a.gait_period > 0 else []
         cfg.update(algorithm=ppo, actor=mlp_actor, critic=critic,
-                   obs_groups={"actor": ["policy"], "critic": ["policy", "critic"]})  # fmt: skip
+                   obs_groups={"actor": ["policy", *gait], "critic": ["policy", "critic", *gait]})  # fmt: skip
     elif a.stage == "teacher":
         critic_groups = ["policy", "privileged", "critic"]
         if a.baseline == "vanilla_mlp":

@@ -83,7 +83,9 @@ def main(argv: list[str] | None = None) -> int:
         stage = layout["stage"] if layout else args.stage or "teacher"
         mode = layout["mode"] if layout else args.mode or "leader"
         history = layout["history"] if layout else None
-        cfg = make_config(stage, args.object, args.terrain, mode, args.num_worlds, args.device, args.seed, history)
+        gait_period = layout["gait_period"] if layout else 0.0
+        cfg = make_config(stage, args.object, args.terrain, mode, args.num_worlds, args.device, args.seed, history,
+                          gait_period)  # fmt: skip
         env = ColaEnv(cfg)
         policy, what = load_policy(args.checkpoint, env, stage)
     except (PolicyError, ValueError, RuntimeError) as err:

@@ -18,7 +18,7 @@ POLICY_DIR = Path(__file__).resolve().parent.parent / "policies"
 """Where shipped policies live: `<stage>.onnx` (run by viz and eval), its TorchScript `<stage>.pt` and metadata
 `<stage>.json` (`python -m cola_warp.train export CKPT --out cola_warp/policies --name <stage>`)."""
 OBS_GROUPS: dict[str, tuple[tuple[str, ...], ...]] = {
-    "wbc": (("policy",),),
+    "wbc": (("policy",), ("policy", "gait")),
     "teacher": (
         ("policy", "privileged"),
         ("policy", "privileged", "critic"),
@@ -62,8 +62,8 @@ def _concat(obs: TensorDict, groups: Sequence[str]) -> torch.Tensor:
 
 
 def checkpoint_layout(path: str | Path) -> dict | None:
-    """The layout (stage, mode, history) a cola_warp checkpoint or export was trained with, if it records one, and
-    the observation groups its actor reads (`obs_groups`, where recorded)."""
+    """The layout (stage, mode, history, gait_period: 0 where none is recorded) a cola_warp checkpoint or export was
+    trained with, if it records one, and the observation groups its actor reads (`obs_groups`, where recorded)."""
     if Path(path).suffix == ".onnx":
         try:
             import onnx
@@ -74,7 +74,10 @@ def checkpoint_layout(path: str | Path) -> dict | None:
         keys = ("stage", "mode", "history")
         if not all(k in meta for k in keys):
             return None
-        return {k: json.loads(meta[k]) for k in keys} | {"obs_groups": json.loads(meta.get("obs_groups", "null"))}
+        return {k: json.loads(meta[k]) for k in keys} | {
+            "gait_period": json.loads(meta.get("gait_period", "0.0")),
+            "obs_groups": json.loads(meta.get("obs_groups", "null")),
+        }
     try:
         ckpt = read(path)
     except ValueError:  # load_pt reports unreadable files
@@ -82,7 +85,7 @@ def checkpoint_layout(path: str | Path) -> dict | None:
     infos = ckpt.get("infos")
     if not isinstance(infos, dict) or "layout" not in infos:
         return None
-    return infos["layout"] | {"obs_groups": infos.get("actor_obs_groups")}
+    return {"gait_period": 0.0} | infos["layout"] | {"obs_groups": infos.get("actor_obs_groups")}
 
 
 def load_actor(path: str | Path, env: ColaEnv, stage: str) -> torch.nn.Module:

@@ -17,10 +17,11 @@ APPLICATION_ID = "cola_warp"
 
 
 def make_config(stage: str = "teacher", obj: str = "box", terrain: str = "flat", mode: str = "leader",
-                num_worlds: int = 2, device: str = "cpu", seed: int = 0,
-                history: int | None = None) -> TaskConfig:  # fmt: skip
+                num_worlds: int = 2, device: str = "cpu", seed: int = 0, history: int | None = None,
+                gait_period: float = 0.0) -> TaskConfig:  # fmt: skip
     """The task of a stage (the robot alone for "wbc", the carry env otherwise), sized for viewing."""
-    return stage_config(stage, obj, terrain, mode, history, num_envs=num_worlds, device=device, seed=seed)
+    return stage_config(stage, obj, terrain, mode, history, num_envs=num_worlds, device=device, seed=seed,
+                        gait_period=gait_period)  # fmt: skip
 
 
 def record_rollout(env: ColaEnv, policy: Policy | None, seconds: float, world_ids: Sequence[int],
