@@ -395,7 +395,7 @@ def test_gait_clock_resumes_stage1_unchanged_then_trains_exports_and_evaluates(c
     and the critic, so the actions and values are the checkpoint's on the same observations (the clock nonzero),
     and their normalizer is that of sin and cos of a uniform phase. The run trains under gait_contact and records
     its period; its ONNX export carries it, gives the checkpoint's actions on [policy, gait], and `eval wbc` builds
-    the clock from it. Resumed without the clock, or taken as a teacher's base, it is refused by name."""
+    the clock from it. Resumed without the clock, it is refused by name."""
     from rsl_rl.models import MLPModel
 
     from cola_warp.eval.__main__ import main as eval_main
@@ -441,8 +441,75 @@ def test_gait_clock_resumes_stage1_unchanged_then_trains_exports_and_evaluates(c
     assert main(["wbc", *COMMON, "--max-iterations", "4", "--run-dir", str(tmp_path / "x"),
                  "--resume", str(latest(run))]) == 2  # fmt: skip
     assert "gait period is 0.8 s, this run has 0 s" in capsys.readouterr().err
-    assert main(["teacher", *COMMON, "--run-dir", str(tmp_path / "t"), "--base", str(latest(run))]) == 2
-    assert "reads a gait clock" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def gait_chain(chain, tmp_path_factory) -> dict[str, Path]:
+    """Stage 1 on a gait clock (resumed from the chain's), its teacher and its student, 2 iterations each."""
+    root = tmp_path_factory.mktemp("gait")
+    runs = {s: root / s for s in ("wbc", "teacher", "student")}
+    wbc = [*COMMON, "--max-iterations", "3", "--gait-period", "0.8", "--reward", "gait_contact=1.0"]
+    assert main(["wbc", *wbc, "--run-dir", str(runs["wbc"]), "--resume", str(latest(chain["wbc"]))]) == 0
+    assert main(["teacher", *COMMON, "--run-dir", str(runs["teacher"]), "--base", str(latest(runs["wbc"]))]) == 0
+    assert main(["student", *COMMON, "--run-dir", str(runs["student"]), "--base", str(latest(runs["teacher"]))]) == 0
+    return runs
+
+
+def test_carry_stages_read_their_bases_gait_clock(gait_chain, tmp_path, capsys):
+    """A teacher on a stage 1 with a clock reads it, and so does its frozen base, which is that stage-1 actor (its
+    weights, and its actions on the same observations); the residual critic's base is the stage-1 critic on the
+    clock too. The student reads [policy, gait] and starts as the stage-1 actor. Both export with the period, and
+    `eval carry` builds the clock for each. The baselines that slice the policy group refuse such a base."""
+    from rsl_rl.models import MLPModel
+
+    from cola_warp.eval import sweeps
+    from cola_warp.eval.__main__ import main as eval_main
+    from cola_warp.train.models import load_actor_state
+    from cola_warp.train.runner import build
+    from cola_warp.train.stages import HIDDEN, TrainArgs
+    from cola_warp.viz.policy import checkpoint_layout
+
+    wbc, teacher = latest(gait_chain["wbc"]), latest(gait_chain["teacher"])
+    for stage, run in gait_chain.items():
+        assert torch.load(latest(run), weights_only=False)["infos"]["layout"]["gait_period"] == 0.8, stage
+    runner, env = build(TrainArgs(stage="teacher", mode="leader", num_envs=3, device="cpu", base=str(wbc)), None)
+    actor = runner.alg.get_policy().eval()
+    assert actor.obs_groups == ["policy", "privileged", "gait"] and actor.base.obs_groups == ["policy", "gait"]
+    assert runner.alg.critic.base.obs_groups == ["policy", "critic", "gait"]
+    for part, model in (("actor", actor.base), ("critic", runner.alg.critic.base)):
+        for key, value in load_actor_state(str(wbc), part).items():
+            torch.testing.assert_close(model.state_dict()[key], value)
+    stage1 = MLPModel(env.obs, {"actor": ["policy", "gait"]}, "actor", 29, HIDDEN, obs_normalization=True)
+    stage1.load_state_dict(load_actor_state(str(wbc)), strict=False)
+    with torch.no_grad():
+        torch.testing.assert_close(actor.base(env.obs), stage1.eval()(env.obs))
+
+    student, env = build(TrainArgs(stage="student", mode="leader", num_envs=3, device="cpu", base=str(teacher)), None)
+    policy = student.alg.get_policy().eval()
+    assert policy.obs_groups == ["policy", "gait"]
+    assert student.alg.teacher.obs_groups == ["teacher_policy", "teacher_privileged", "gait"]
+    for _ in range(3):
+        env.step(torch.zeros(3, 29))
+    with torch.no_grad():
+        torch.testing.assert_close(policy(env.obs), student.alg.teacher.base(env.obs), atol=1e-5, rtol=1e-5)
+
+    for stage in ("teacher", "student"):
+        assert main(["export", str(latest(gait_chain[stage])), "--out", str(tmp_path), "--name", stage]) == 0
+        assert checkpoint_layout(tmp_path / f"{stage}.onnx")["gait_period"] == 0.8
+    args = ["carry", "--objects", "box", "--modes", "leader", "--terrains", "flat", "--masses", "nominal", "--seeds",
+            "1", "--num-envs", "2", "--seconds", "0.2"]  # fmt: skip
+    capsys.readouterr()
+    assert eval_main([*args, "--policy", f"t={tmp_path / 'teacher.onnx'}", "--policy",
+                      f"s={tmp_path / 'student.onnx'}", "--policy", f"l={wbc}"]) == 0  # fmt: skip
+    assert "| s |" in capsys.readouterr().out
+    swept = sweeps.sweep_env(1, "cpu", 1, 25, "box", "student", "leader", ("policy", "gait"), 0.8)
+    assert swept.observation_dims["gait"] == 2
+    for baseline in ("explicit_goal", "transformer"):
+        stage, base = ("teacher", wbc) if baseline == "explicit_goal" else ("student", teacher)
+        with pytest.raises(ValueError, match=f"the {baseline} baseline does not read a gait clock"):
+            build(TrainArgs(stage=stage, num_envs=2, device="cpu", base=str(base), baseline=baseline), None)
+    with pytest.raises(ValueError, match="not the base's"):
+        build(TrainArgs(stage="teacher", num_envs=2, device="cpu", base=str(wbc), gait_period=0.5), None)
 
 
 def test_export_includes_the_residual_base(chain, tmp_path):

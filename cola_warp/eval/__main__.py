@@ -193,6 +193,7 @@ def _carry(args) -> int:
     results = carry.evaluate({n: _loader(p, stage[n]) for n, (p, _) in named.items()}, stage, cases, args.seeds,
                              args.num_envs, args.seconds, args.device,
                              history={n: lay["history"] for n, (_, lay) in named.items()},
+                             gait_period={n: lay["gait_period"] for n, (_, lay) in named.items()},
                              progress=_progress)  # fmt: skip
     print(carry.markdown(results, args.by_scenario))
     print(f"{len(cases)} scenarios x {len(args.seeds)} seeds, {args.num_envs} worlds, {args.seconds:g} s, actor mean")
@@ -223,7 +224,8 @@ def _sweep(args) -> int:
     start = time.perf_counter()
     for k, (name, (path, layout)) in enumerate(named.items()):
         env = sweeps.sweep_env(args.num_envs, args.device, args.seed, layout["history"], args.object,
-                               layout["stage"], layout["mode"], tuple(layout.get("obs_groups") or ()))  # fmt: skip
+                               layout["stage"], layout["mode"], tuple(layout.get("obs_groups") or ()),
+                               layout["gait_period"])  # fmt: skip
         policy, _ = load_policy(path, env, "wbc" if args.object == "none" else carry.env_stage(layout["stage"]))
         ramps[name] = sweeps.force_ramp(env, policy, max_force=args.max_force)
         verticals[name] = sweeps.vertical(env, policy)

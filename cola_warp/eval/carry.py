@@ -127,11 +127,12 @@ def rollout_metrics(env: ColaEnv, policy: Policy, seconds: float) -> dict[str, f
 
 def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, str], cases: list[Scenario],
              seeds: list[int], num_envs: int, seconds: float, device: str,
-             history: dict[str, int | None] | None = None,
+             history: dict[str, int | None] | None = None, gait_period: dict[str, float] | None = None,
              progress: Callable[[str], None] | None = None) -> dict[str, dict]:  # fmt: skip
     """{policy: `summarize` of its runs}; `policies` maps a name to a loader that builds the policy for an env (the
-    env is built per scenario and seed); `stage` is the env stage each policy runs in (teacher: privileged groups;
-    student/wbc: proprioception). `progress`, if given, gets a line after each rollout."""
+    env is built per scenario and seed, with the policy's `history` and gait clock, `gait_period`); `stage` is the
+    env stage each policy runs in (teacher: privileged groups; student/wbc: proprioception). `progress`, if given,
+    gets a line after each rollout."""
     out = {}
     total, done, start = len(policies) * len(cases) * len(seeds), 0, time.perf_counter()
     for name, load in policies.items():
@@ -139,7 +140,8 @@ def evaluate(policies: dict[str, Callable[[ColaEnv], Policy]], stage: dict[str, 
         for case in cases:
             runs[case.name] = {}
             for seed in seeds:
-                env = carry_env(case, stage[name], num_envs, device, seed, (history or {}).get(name))
+                env = carry_env(case, stage[name], num_envs, device, seed, (history or {}).get(name),
+                                gait_period=(gait_period or {}).get(name, 0.0))  # fmt: skip
                 r = runs[case.name][seed] = rollout_metrics(env, load(env), seconds)
                 done += 1
                 if progress is not None:

@@ -46,7 +46,8 @@ def _standing(height: float) -> CommandConfig:
 
 
 def sweep_env(num_envs: int, device: str, seed: int, history: int | None, object: str = "none",
-              stage: str = "wbc", mode: str = "follower", reads: tuple[str, ...] = ("policy",)) -> ColaEnv:  # fmt: skip
+              stage: str = "wbc", mode: str = "follower", reads: tuple[str, ...] = ("policy",),
+              gait_period: float = 0.0) -> ColaEnv:  # fmt: skip
     """The env a policy of `stage`, trained as `mode` and reading the observation groups `reads`, is swept in: the
     robot alone (`object="none"`), or carrying `object` with the passive human holding its far end at the start
     height, in its own stage's env (a stage-1 policy in the student's). A policy that reads the privileged group (a
@@ -57,14 +58,15 @@ def sweep_env(num_envs: int, device: str, seed: int, history: int | None, object
                          "sweep its student (or a proprioceptive policy)")  # fmt: skip
     if object == "none":
         return ColaEnv(stage_config("wbc", history=history, num_envs=num_envs, device=device, seed=seed,
-                                    commands=_standing(NOMINAL_HEIGHT), resets=ResetConfig(joint_noise=0.0),
+                                    gait_period=gait_period, commands=_standing(NOMINAL_HEIGHT),
+                                    resets=ResetConfig(joint_noise=0.0),
                                     pushes=PushConfig(max_force=0.0),
                                     randomization=RandomizationConfig.off()))  # fmt: skip
     scene = build_scene(SceneConfig(object=object))
     start = float(scene.robot_end[2])  # the human's end starts level with the robot's, and stays there
     case = Scenario(object, "follower" if stage == "wbc" else mode, "flat", "nominal")
     return carry_env(case, env_stage(stage), num_envs, device, seed, history, scene, commands=_standing(start),
-                     support=PASSIVE_HUMAN)  # fmt: skip
+                     support=PASSIVE_HUMAN, gait_period=gait_period)  # fmt: skip
 
 
 @dataclass(frozen=True)

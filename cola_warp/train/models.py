@@ -30,15 +30,17 @@ def load_actor_state(path: str, part: str = "actor") -> dict:
 
 
 class ResidualMLPModel(MLPModel):
-    """A frozen base MLP on the first observation group plus a residual MLP (last layer near zero) on all groups."""
+    """A frozen base MLP on the first observation group (and the gait clock, where its stage 1 read one) plus a
+    residual MLP (last layer near zero) on all groups."""
 
     def __init__(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str, output_dim: int,
                  base_checkpoint: str | None = None, base_hidden_dims: tuple[int, ...] = (512, 256, 128),
-                 residual_init_scale: float = 0.01, **kwargs) -> None:  # fmt: skip
+                 residual_init_scale: float = 0.01, base_reads_gait: bool = False, **kwargs) -> None:  # fmt: skip
         super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
         # the first group is the proprioceptive one the base was trained on ("policy", or its
         # shorter-history view "teacher_policy" during distillation)
-        self.base = MLPModel(obs, {"base": [obs_groups[obs_set][0]]}, "base", output_dim, base_hidden_dims,
+        base_groups = [obs_groups[obs_set][0], *(["gait"] if base_reads_gait else [])]
+        self.base = MLPModel(obs, {"base": base_groups}, "base", output_dim, base_hidden_dims,
                              kwargs.get("activation", "elu"), obs_normalization=True,
                              distribution_cfg={"class_name": "rsl_rl.modules.GaussianDistribution"})  # fmt: skip
         if base_checkpoint:

@@ -251,7 +251,6 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
     np.random.seed(a.seed)
     if a.tf32 and a.device.startswith("cuda"):
         torch.set_float32_matmul_precision("high")
-    env = ColaEnv(task_config(a))
     teacher_hist = None
     if a.stage == "student":
         base = ck.read(a.base)
@@ -259,11 +258,12 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
         teacher_hist = base["infos"]["layout"]["history"]
         a = replace(a, teacher_model=base["infos"]["actor_cfg"]["class_name"],
                     teacher_reads_critic="critic" in base["infos"]["actor_obs_groups"])  # fmt: skip
+        a = _with_base_clock(a, base)
     elif a.stage == "teacher":
         wbc = ck.read(a.base)
         ck.check_layout(wbc, {}, a.base, stage_from="wbc")
-        if wbc["infos"]["layout"].get("gait_period", 0.0) > 0:
-            raise ValueError(f"{a.base} reads a gait clock: the carry stages do not read one yet")
+        a = _with_base_clock(a, wbc)
+    env = ColaEnv(task_config(a))
     residual = a.stage == "teacher" and a.baseline == "none"
     vec = ColaVecEnv(env, teacher_history=teacher_hist, base_actions=residual)
     cfg = runner_config(a)
@@ -297,6 +297,17 @@ def build(a: TrainArgs, run_dir: str | Path | None, rrd_every: int = 0,
         (Path(run_dir) / "config.json").write_text(json.dumps({"args": asdict(a), "runner": cfg, "env": repr(env.cfg)},
                                                               indent=1, default=str))  # fmt: skip
     return runner, env
+
+
+def _with_base_clock(a: TrainArgs, base: dict) -> TrainArgs:
+    """A carry stage reads its base's gait clock, if it has one (the baselines that slice the policy group do not)."""
+    period = base["infos"]["layout"].get("gait_period", 0.0)
+    if a.gait_period not in (0.0, period):
+        raise ValueError(f"gait period {a.gait_period:g} s is not the base's ({period:g} s): a carry stage reads its "
+                         "base's clock")  # fmt: skip
+    if period > 0 and a.baseline in ("explicit_goal", "transformer"):
+        raise ValueError(f"the {a.baseline} baseline does not read a gait clock, and {a.base} has one")
+    return replace(a, gait_period=period)
 
 
 def _drop_rows_after(progress: Path, iteration: int) -> None:

@@ -73,8 +73,9 @@ class TrainArgs:
     read it starts those inputs at zero weight, so the policy goes on unchanged. Student: set by `build` from the
     teacher's checkpoint (the teacher is distilled on what it reads)."""
     gait_period: float = 0.0
-    """Stage 1: the gait clock's period, s (the policy reads its phase, `--reward gait_contact=W` pays its
-    schedule); 0: none. A resume from a stage 1 without one starts the clock's inputs at zero weight."""
+    """The gait clock's period, s (the policy reads its phase; in stage 1 `--reward gait_contact=W` pays its
+    schedule); 0: none. Stage 1 sets it (a resume from a stage 1 without one starts the clock's inputs at zero
+    weight); a carry stage takes its base's (`build`)."""
     rewards: tuple[tuple[str, float], ...] = ()
     """(term, weight) pairs that replace the stage's reward weights (`RewardWeights` names), e.g.
     (("action_rate", -0.1),); recorded in the run's config.json. A resumed run takes this run's, not the old one's."""
@@ -114,8 +115,6 @@ class TrainArgs:
             raise ValueError(f"teacher-reads-critic is for the privileged teacher; {who} has no such input")
         if not (math.isfinite(self.gait_period) and self.gait_period >= 0):
             raise ValueError(f"gait-period must be 0 (no clock) or a positive period in s, got {self.gait_period}")
-        if self.gait_period > 0 and self.stage != "wbc":
-            raise ValueError("gait-period is for stage 1: the carry stages do not read a gait clock yet")
         self._check_rewards()
         if self.stage != "wbc" and not self.base:
             prev = "a WBC" if self.stage == "teacher" else "a teacher"
@@ -178,22 +177,22 @@ def runner_config(a: TrainArgs) -> dict:
     # and rewards (tested), so rsl-rl's per-step check would only add four host syncs per env step.
     cfg = {"num_steps_per_env": a.steps_per_env, "save_interval": a.save_interval, "run_name": a.stage,
            "check_for_nan": False, "torch_compile_mode": a.torch_compile}  # fmt: skip
+    gait = ["gait"] if a.gait_period > 0 else []
     if a.stage == "wbc":
-        gait = ["gait"] if a.gait_period > 0 else []
         cfg.update(algorithm=ppo, actor=mlp_actor, critic=critic,
                    obs_groups={"actor": ["policy", *gait], "critic": ["policy", "critic", *gait]})  # fmt: skip
     elif a.stage == "teacher":
-        critic_groups = ["policy", "privileged", "critic"]
+        critic_groups = ["policy", "privileged", "critic", *gait]
         if a.baseline == "vanilla_mlp":
-            actor, actor_groups = mlp_actor, ["policy"]
+            actor, actor_groups = mlp_actor, ["policy", *gait]
         else:
             model = "GoalEstimationModel" if a.baseline == "explicit_goal" else "ResidualMLPModel"
             actor = mlp_actor | {"class_name": f"cola_warp.train.models.{model}", "base_checkpoint": a.base,
-                                 "base_hidden_dims": HIDDEN}  # fmt: skip
+                                 "base_hidden_dims": HIDDEN} | ({"base_reads_gait": True} if gait else {})  # fmt: skip
             actor["distribution_cfg"] = actor["distribution_cfg"] | {"init_std": 0.3}
-            actor_groups = ["policy", "privileged"] + (["critic"] if a.teacher_reads_critic else [])
+            actor_groups = ["policy", "privileged"] + (["critic"] if a.teacher_reads_critic else []) + gait
             critic = critic | {"class_name": "cola_warp.train.models.ResidualCriticModel", "base_checkpoint": a.base,
-                               "base_hidden_dims": HIDDEN}  # fmt: skip
+                               "base_groups": ("policy", "critic", *gait), "base_hidden_dims": HIDDEN}  # fmt: skip
         cfg.update(algorithm=ppo, actor=actor, critic=critic,
                    obs_groups={"actor": actor_groups, "critic": critic_groups})  # fmt: skip
     else:
@@ -202,10 +201,12 @@ def runner_config(a: TrainArgs) -> dict:
         if a.baseline == "transformer":
             student["class_name"] = "cola_warp.train.models.TransformerStudentModel"
         teacher = mlp_actor | {"class_name": a.teacher_class, "base_hidden_dims": HIDDEN}  # fmt: skip
+        if gait and a.teacher_class != "rsl_rl.models.MLPModel":
+            teacher["base_reads_gait"] = True
         teacher_groups = ["teacher_policy", "teacher_privileged"] + (["critic"] if a.teacher_reads_critic else [])
         cfg.update(algorithm={"class_name": "rsl_rl.algorithms.Distillation", "num_learning_epochs": 2,
                               "learning_rate": a.learning_rate, "gradient_length": 24, "max_grad_norm": 1.0,
                               "loss_type": "mse"},
                    student=student, teacher=teacher,
-                   obs_groups={"student": ["policy"], "teacher": teacher_groups})  # fmt: skip
+                   obs_groups={"student": ["policy", *gait], "teacher": teacher_groups + gait})  # fmt: skip
     return cfg

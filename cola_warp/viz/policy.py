@@ -22,11 +22,14 @@ OBS_GROUPS: dict[str, tuple[tuple[str, ...], ...]] = {
     "teacher": (
         ("policy", "privileged"),
         ("policy", "privileged", "critic"),
+        ("policy", "privileged", "gait"),
+        ("policy", "privileged", "critic", "gait"),
         ("privileged", "policy"),
         ("policy",),
+        ("policy", "gait"),
         ("privileged",),
     ),
-    "student": (("policy",), ("policy", "privileged")),
+    "student": (("policy",), ("policy", "gait"), ("policy", "privileged")),
 }
 """Per stage, the observation groups an actor may read, in order of preference (matched on input width)."""
 
