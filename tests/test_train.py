@@ -394,13 +394,14 @@ def test_gait_clock_resumes_stage1_unchanged_then_trains_exports_and_evaluates(c
     """--gait-period resumed from a stage 1 without a clock: the clock's inputs start at zero weight in the actor
     and the critic, so the actions and values are the checkpoint's on the same observations (the clock nonzero),
     and their normalizer is that of sin and cos of a uniform phase. The run trains under gait_contact and records
-    its period; its ONNX export carries it, gives the checkpoint's actions on [policy, gait], and `eval wbc` builds
-    the clock from it. Resumed without the clock, it is refused by name."""
+    its period; its ONNX export carries it, gives the checkpoint's actions on [policy, gait], and `eval wbc` and `viz`
+    build the clock from it. Resumed without the clock, it is refused by name."""
     from rsl_rl.models import MLPModel
 
     from cola_warp.eval.__main__ import main as eval_main
     from cola_warp.train.runner import build
     from cola_warp.train.stages import HIDDEN, TrainArgs
+    from cola_warp.viz.cli import main as viz_main
     from cola_warp.viz.policy import checkpoint_layout, load_actor, load_policy
 
     old = latest(chain["wbc"])
@@ -437,6 +438,9 @@ def test_gait_clock_resumes_stage1_unchanged_then_trains_exports_and_evaluates(c
     np.testing.assert_allclose(onnx_policy(env.obs).numpy(), pt_policy(env.obs).numpy(), atol=1e-5)
     capsys.readouterr()
     assert eval_main(["wbc", "--checkpoint", str(tmp_path / "g.onnx"), "--num-envs", "2", "--seconds", "0.1"]) == 0
+    rrd = tmp_path / "g.rrd"
+    assert viz_main(["--checkpoint", str(tmp_path / "g.onnx"), "--seconds", "0.04", "--save", str(rrd)]) == 0
+    assert rrd.stat().st_size > 0
 
     assert main(["wbc", *COMMON, "--max-iterations", "4", "--run-dir", str(tmp_path / "x"),
                  "--resume", str(latest(run))]) == 2  # fmt: skip
