@@ -433,6 +433,8 @@ def test_gait_clock_resumes_stage1_unchanged_then_trains_exports_and_evaluates(c
     assert ckpt["infos"]["actor_obs_groups"] == ["policy", "gait"] and ckpt["infos"]["layout"]["gait_period"] == 0.8
     assert main(["export", str(latest(run)), "--out", str(tmp_path), "--name", "g"]) == 0
     assert checkpoint_layout(tmp_path / "g.onnx")["gait_period"] == 0.8
+    assert main(["replay", "--onnx", str(tmp_path / "g.onnx")]) == 2
+    assert "reads a gait clock" in capsys.readouterr().err
     onnx_policy, _ = load_policy(tmp_path / "g.onnx", env, "wbc")
     pt_policy, _ = load_policy(latest(run), env, "wbc")
     np.testing.assert_allclose(onnx_policy(env.obs).numpy(), pt_policy(env.obs).numpy(), atol=1e-5)

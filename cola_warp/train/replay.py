@@ -60,6 +60,8 @@ def replay(onnx_path: str | Path, seconds: float = 1.0, seed: int = 0, device: s
     meta = read_metadata(onnx_path)
     if "stage" not in meta:
         raise ValueError(f"{onnx_path} carries no cola_warp metadata (`python -m cola_warp.train export` writes it)")
+    if meta.get("gait_period", 0.0) > 0:
+        raise ValueError(f"{onnx_path} reads a gait clock, which the native replay does not build yet")
     if meta.get("obs_groups") != ["policy"]:
         raise ValueError(f"{onnx_path} reads {meta.get('obs_groups')}; only proprioceptive policies (WBC, student) "
                          "can be replayed in native MuJoCo")  # fmt: skip
