@@ -345,23 +345,33 @@ def test_resume_with_other_history_names_the_mismatch(chain, tmp_path, capsys):
     assert "history" in capsys.readouterr().err
 
 
+def _resume_widened(args, old: Path, note: str, steps: int, capsys):
+    """A run of `args` resumed from `old`, whose loader says `note` (its inputs widened), and `old`'s own actor, which
+    has driven the run's env `steps` steps: (runner, env, that actor)."""
+    from cola_warp.train.runner import build
+    from cola_warp.viz.policy import load_actor
+
+    runner, env = build(args, None)
+    runner.load_resume(str(old))
+    assert note in capsys.readouterr().out
+    before = load_actor(old, env, args.stage)
+    with torch.inference_mode():
+        for _ in range(steps):
+            env.step(before(env.obs))
+    return runner, env, before
+
+
 def test_teacher_reads_critic_resumes_unchanged_then_trains_exports_and_distils(chain, tmp_path, capsys):
     """--teacher-reads-critic resumed from a teacher that did not read the critic group: the new inputs start at
     zero weight, so the actions are the checkpoint's on the same observations (the critic group nonzero), and those
     columns' normalizer is the critic's. The run then trains, its export runs in the teacher env, and its student is
     distilled on the critic group too. Resumed without the flag, its checkpoint is refused by name."""
-    from cola_warp.train.runner import build
     from cola_warp.train.stages import TrainArgs
-    from cola_warp.viz.policy import load_actor, load_policy
+    from cola_warp.viz.policy import load_policy
 
     old, wbc = latest(chain["teacher"]), str(latest(chain["wbc"]))
-    runner, env = build(TrainArgs(stage="teacher", num_envs=4, device="cpu", base=wbc, teacher_reads_critic=True), None)
-    runner.load_resume(str(old))
-    assert "did not read the critic group" in capsys.readouterr().out
-    before = load_actor(old, env, "teacher")
-    with torch.inference_mode():
-        for _ in range(5):
-            env.step(before(env.obs))
+    args = TrainArgs(stage="teacher", num_envs=4, device="cpu", base=wbc, teacher_reads_critic=True)
+    runner, env, before = _resume_widened(args, old, "did not read the critic group", 5, capsys)
     assert env.obs["critic"].abs().max() > 0
     actor = runner.alg.get_policy().eval()
     with torch.no_grad():
@@ -399,19 +409,13 @@ def test_gait_clock_resumes_stage1_unchanged_then_trains_exports_and_evaluates(c
     from rsl_rl.models import MLPModel
 
     from cola_warp.eval.__main__ import main as eval_main
-    from cola_warp.train.runner import build
     from cola_warp.train.stages import HIDDEN, TrainArgs
     from cola_warp.viz.cli import main as viz_main
-    from cola_warp.viz.policy import checkpoint_layout, load_actor, load_policy
+    from cola_warp.viz.policy import checkpoint_layout, load_policy
 
     old = latest(chain["wbc"])
-    runner, env = build(TrainArgs(stage="wbc", num_envs=4, device="cpu", gait_period=0.8), None)
-    runner.load_resume(str(old))
-    assert "had no gait clock" in capsys.readouterr().out
-    before = load_actor(old, env, "wbc")
-    with torch.inference_mode():
-        for _ in range(7):
-            env.step(before(env.obs))
+    args = TrainArgs(stage="wbc", num_envs=4, device="cpu", gait_period=0.8)
+    runner, env, before = _resume_widened(args, old, "had no gait clock", 7, capsys)
     assert env.obs["gait"].abs().min() > 0
     saved = torch.load(old, weights_only=False)
     actor, critic = runner.alg.get_policy().eval(), runner.alg.critic.eval()

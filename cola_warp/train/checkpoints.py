@@ -50,16 +50,25 @@ TEACHER_KEY = "teacher_state_dict"
 there at build, so the slim form leaves it out and keeps its fingerprint."""
 
 
+NORMALIZER_STATS = ("_mean", "_var", "_std")
+
+
+def _append_inputs(state: dict, stats: dict[str, torch.Tensor]) -> None:
+    """Appends input columns to an MLP state, in place: zero weights in its first layer (its outputs are unchanged)
+    and `stats` (normalizer statistic -> (1, width) values) after its normalizer's."""
+    first = state["mlp.0.weight"]
+    state["mlp.0.weight"] = torch.cat([first, first.new_zeros(first.shape[0], stats["_mean"].shape[1])], dim=1)
+    for stat in NORMALIZER_STATS:
+        key = f"obs_normalizer.{stat}"
+        state[key] = torch.cat([state[key], stats[stat].to(state[key])], dim=1)
+
+
 def widen_actor_inputs(ckpt: dict, width: int) -> None:
     """Appends the critic group's `width` columns to a teacher's actor inputs, in place: zero weights in the first
     layer, and those columns' normalizer statistics taken from the critic's (whose observation groups end with it).
     The optimizer moments, of the narrower layer, are dropped: Adam restarts as on a slim resume."""
-    actor, critic = ckpt["actor_state_dict"], ckpt["critic_state_dict"]
-    first = actor["mlp.0.weight"]
-    actor["mlp.0.weight"] = torch.cat([first, first.new_zeros(first.shape[0], width)], dim=1)
-    for stat in ("_mean", "_var", "_std"):
-        key = f"obs_normalizer.{stat}"
-        actor[key] = torch.cat([actor[key], critic[key][:, -width:]], dim=1)
+    critic = ckpt["critic_state_dict"]
+    _append_inputs(ckpt["actor_state_dict"], {s: critic[f"obs_normalizer.{s}"][:, -width:] for s in NORMALIZER_STATS})
     ckpt["infos"]["actor_obs_groups"] = [*ckpt["infos"]["actor_obs_groups"], "critic"]
     for key in OPTIMIZER_KEYS:
         ckpt.pop(key, None)
@@ -74,13 +83,9 @@ def add_gait_inputs(ckpt: dict, width: int, gait_period: float) -> None:
     weights in both first layers (the actions and values are the checkpoint's) and the normalizer statistics of sin
     and cos of a uniform phase. The optimizer moments, of the narrower layers, are dropped."""
     mean, var = GAIT_NORMALIZER
+    values = dict(zip(NORMALIZER_STATS, (mean, var, var**0.5), strict=True))
     for part in ("actor_state_dict", "critic_state_dict"):
-        state = ckpt[part]
-        first = state["mlp.0.weight"]
-        state["mlp.0.weight"] = torch.cat([first, first.new_zeros(first.shape[0], width)], dim=1)
-        for stat, value in (("_mean", mean), ("_var", var), ("_std", var**0.5)):
-            key = f"obs_normalizer.{stat}"
-            state[key] = torch.cat([state[key], state[key].new_full((state[key].shape[0], width), value)], dim=1)
+        _append_inputs(ckpt[part], {s: torch.full((1, width), v) for s, v in values.items()})
     infos = ckpt["infos"]
     infos["actor_obs_groups"] = [*infos["actor_obs_groups"], "gait"]
     infos["layout"] = {**infos["layout"], "obs_dims": {**infos["layout"]["obs_dims"], "gait": width},

@@ -109,7 +109,7 @@ class _Checkpointing:
         width = self.layout["obs_dims"].get("gait")
         if self.layout["stage"] != "wbc" or width is None or got is None or got["stage"] != "wbc":
             return
-        if got.get("gait_period", 0.0) == 0 and "gait" not in got["obs_dims"]:
+        if "gait" not in got["obs_dims"]:
             ck.add_gait_inputs(ckpt, width, self.layout["gait_period"])
             print(f"[wbc] {path} had no gait clock: its inputs start at zero weight", flush=True)
 
